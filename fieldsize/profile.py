@@ -1,0 +1,117 @@
+"""Profiles: YAML files that choose and configure the plugins of a survey.
+
+Validation has two phases: the profile's own shape (this module's models), then each plugin's options
+against that plugin's `Config` (in `build_plugins`), so an error names its path, e.g.
+`detector.options.min_area: Input should be greater than 0`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from fieldsize import registry
+from fieldsize.errors import ConfigError
+
+PROFILE_PATH_ENV = "FIELDSIZE_PROFILE_PATH"
+DEFAULT_PROFILE = "tomato-d435"
+
+
+class PluginRef(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(description="Installed plugin name (see `fieldsize plugins list`).")
+    options: dict[str, Any] = Field(default_factory=dict, description="Options checked by the plugin's Config.")
+
+
+class RecordingOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    rerun: bool = Field(True, description="Write DIR/recording.rrd.")
+    jpeg_quality: int = Field(85, ge=10, le=100, description="JPEG quality of colour frames in the recording.")
+    depth: bool = Field(True, description="Log depth images (raw, lossless).")
+
+
+class Profile(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(description="Profile name, usually the file's stem.")
+    description: str = Field("", description="What crop and camera the profile is for.")
+    detector: PluginRef
+    sampler: PluginRef
+    sizer: PluginRef
+    recording: RecordingOptions = Field(default_factory=RecordingOptions)
+
+
+def search_dirs() -> list[Path]:
+    dirs = [Path(p) for p in os.environ.get(PROFILE_PATH_ENV, "").split(os.pathsep) if p]
+    dirs.append(Path.cwd() / "profiles")
+    dirs.append(Path(__file__).resolve().parent.parent / "profiles")
+    seen: list[Path] = []
+    for d in dirs:
+        if d not in seen:
+            seen.append(d)
+    return seen
+
+
+def available() -> dict[str, Path]:
+    """Profile names found in the search directories (earlier directories win)."""
+    found: dict[str, Path] = {}
+    for d in search_dirs():
+        if d.is_dir():
+            for p in sorted(d.glob("*.yaml")):
+                found.setdefault(p.stem, p)
+    return found
+
+
+def resolve(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml") or p.exists() or os.sep in name_or_path:
+        if not p.is_file():
+            raise ConfigError(f"profile file not found: {p}")
+        return p
+    found = available()
+    if name_or_path not in found:
+        raise ConfigError(f"unknown profile '{name_or_path}'; available: {', '.join(sorted(found)) or 'none'}")
+    return found[name_or_path]
+
+
+def parse(text: str, source: str = "<profile>", default_name: str = "profile") -> Profile:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"{source}: malformed YAML{where}: {problem}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: a profile must be a YAML mapping, got {type(data).__name__}")
+    data.setdefault("name", default_name)
+    try:
+        return Profile.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(f"{source}: {registry.format_validation_error('', exc)}") from None
+
+
+def load(name_or_path: str) -> tuple[Profile, Path]:
+    path = resolve(name_or_path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"cannot read profile {path}: {exc.strerror}") from None
+    return parse(text, source=str(path), default_name=path.stem), path
+
+
+def build_plugins(profile: Profile) -> tuple[Any, Any, Any]:
+    """Phase two: load and configure the detector, sampler and sizer the profile names."""
+    detector = registry.load("detectors", profile.detector.name, profile.detector.options, "detector.options")
+    sampler = registry.load("samplers", profile.sampler.name, profile.sampler.options, "sampler.options")
+    sizer = registry.load("sizers", profile.sizer.name, profile.sizer.options, "sizer.options")
+    return detector, sampler, sizer
+
+
+def resolved_options(plugin: Any) -> dict[str, Any]:
+    """The plugin's options with defaults filled in, as recorded in a run's manifest."""
+    config = getattr(plugin, "config", None)
+    return config.model_dump(mode="json") if isinstance(config, BaseModel) else {}

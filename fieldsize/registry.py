@@ -1,0 +1,124 @@
+"""Plugin discovery over entry points (groups `fieldsize.<kind>`), lazy and tolerant of broken plugins.
+
+Nothing is imported until a plugin is asked for by name (or `discover` is called to list them all).
+Built-in plugins are found the same way as third-party ones: through their distribution's metadata.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib.metadata import EntryPoint, entry_points
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from fieldsize.errors import ConfigError, PluginError
+from fieldsize.protocols import KINDS
+
+
+@dataclass(frozen=True)
+class PluginInfo:
+    kind: str
+    name: str
+    target: str  # "module:attr"
+    distribution: str
+    version: str
+    cls: type | None = None
+    error: str | None = None  # set when the plugin could not be loaded
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def _group(kind: str) -> str:
+    if kind not in KINDS:
+        raise PluginError(f"unknown plugin kind '{kind}'; kinds are: {', '.join(KINDS)}")
+    return f"fieldsize.{kind}"
+
+
+def _entry_points(kind: str) -> dict[str, EntryPoint]:
+    return {ep.name: ep for ep in entry_points(group=_group(kind))}
+
+
+def names(kind: str) -> list[str]:
+    """Installed plugin names of a kind, without importing any of them."""
+    return sorted(_entry_points(kind))
+
+
+def _dist(ep: EntryPoint) -> tuple[str, str]:
+    dist = getattr(ep, "dist", None)
+    if dist is None:
+        return "unknown", "unknown"
+    return dist.metadata["Name"], dist.version
+
+
+def _check_plugin(kind: str, name: str, obj: Any) -> type:
+    protocol, method = KINDS[kind]
+    if not isinstance(obj, type):
+        raise PluginError(f"{kind[:-1]} plugin '{name}' is not a class")
+    config = getattr(obj, "Config", None)
+    if not (isinstance(config, type) and issubclass(config, BaseModel)):
+        raise PluginError(f"{kind[:-1]} plugin '{name}' has no pydantic Config model")
+    if not callable(getattr(obj, method, None)):
+        raise PluginError(f"{kind[:-1]} plugin '{name}' has no {method}() method ({protocol.__name__} protocol)")
+    return obj
+
+
+def load_class(kind: str, name: str) -> PluginInfo:
+    eps = _entry_points(kind)
+    if name not in eps:
+        installed = ", ".join(sorted(eps)) or "none"
+        raise PluginError(f"unknown {kind[:-1]} '{name}'; installed {kind}: {installed}")
+    ep = eps[name]
+    dist, version = _dist(ep)
+    try:
+        obj = ep.load()
+    except Exception as exc:  # any import-time failure of third-party code is reported, not raised raw
+        raise PluginError(f"{kind[:-1]} plugin '{name}' ({ep.value}) failed to load: {type(exc).__name__}: {exc}")
+    cls = _check_plugin(kind, name, obj)
+    return PluginInfo(kind, name, ep.value, dist, version, cls=cls)
+
+
+def format_validation_error(prefix: str, exc: ValidationError) -> str:
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in (prefix, *err["loc"]) if p != "")
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown option"
+        parts.append(f"{loc}: {msg}")
+    return "; ".join(parts)
+
+
+def load(kind: str, name: str, options: dict[str, Any] | None = None, where: str | None = None) -> Any:
+    """Instantiate plugin `name` with validated `options`. `where` prefixes error paths (`sampler.options`)."""
+    info = load_class(kind, name)
+    assert info.cls is not None
+    where = where or f"{kind[:-1]}.options"
+    try:
+        config = info.cls.Config.model_validate(options or {})
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(where, exc)) from None
+    try:
+        plugin = info.cls(config)
+    except (ConfigError, PluginError):
+        raise
+    except Exception as exc:
+        raise PluginError(f"{kind[:-1]} plugin '{name}' failed to start: {type(exc).__name__}: {exc}") from exc
+    plugin.plugin_name = name  # type: ignore[attr-defined]
+    plugin.plugin_version = info.version  # type: ignore[attr-defined]
+    return plugin
+
+
+def discover(kinds: list[str] | None = None) -> list[PluginInfo]:
+    """Every installed plugin of the given kinds; broken ones come back with `error` set."""
+    out: list[PluginInfo] = []
+    for kind in kinds or list(KINDS):
+        for name, ep in sorted(_entry_points(kind).items()):
+            try:
+                out.append(load_class(kind, name))
+            except PluginError as exc:
+                dist, version = _dist(ep)
+                out.append(PluginInfo(kind, name, ep.value, dist, version, error=str(exc)))
+    return out
