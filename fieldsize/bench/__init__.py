@@ -1,0 +1,1 @@
+"""Benchmarks the project ships: speed (frames/s, ms per stage) and accuracy against ground truth."""

@@ -1,0 +1,70 @@
+"""Speed benchmark: survey a synthetic 640x480 row recording with logging on; frames/s and ms per stage."""
+
+from __future__ import annotations
+
+import os
+import platform
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from fieldsize.pipeline import STAGES, SurveyStats
+from fieldsize.sample import cache_dir
+from fieldsize.survey import survey
+
+BENCH_SCENARIO = "row"
+BENCH_SEED = 11
+
+
+@dataclass
+class SpeedResult:
+    input: str
+    profile: str
+    stats: SurveyStats
+    recording_mb: float
+
+    def markdown(self, command: str) -> str:
+        per = self.stats.ms_per_frame()
+        lines = [
+            "# Survey speed",
+            "",
+            f"Command: `{command}`",
+            "",
+            f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, Python {platform.python_version()}, "
+            f"{time.strftime('%Y-%m-%d')}",
+            "",
+            f"Input: {self.input} (synthetic `{BENCH_SCENARIO}` scenario, 640x480, {self.stats.frames} frames)",
+            f"Profile: `{self.profile}`; Rerun logging on ({self.recording_mb:.1f} MB recording.rrd).",
+            "",
+            f"**{self.stats.fps:.1f} frames/s** over {self.stats.frames} frames ({self.stats.wall_s:.2f} s wall time, "
+            f"{self.stats.detections} detections).",
+            "",
+            "| stage | ms per frame | share |",
+            "|---|---:|---:|",
+        ]
+        total = sum(per.values()) or 1.0
+        for stage in STAGES:
+            lines.append(f"| {stage} | {per[stage]:.2f} | {100 * per[stage] / total:.0f}% |")
+        lines.append(f"| all stages | {total:.2f} | 100% |")
+        lines.append("")
+        lines.append("decode and align are pyrealsense2 playback and `rs.align`; log is the CSV, Rerun and manifest sinks.")
+        return "\n".join(lines) + "\n"
+
+
+def bench_recording(frames: int = 300) -> Path:
+    """A cached synthetic row recording for the benchmark (generated on first use)."""
+    path = cache_dir() / "bench" / f"{BENCH_SCENARIO}-s{BENCH_SEED}-n{frames}.db3"
+    if not path.is_file():
+        from fieldsize.synth import generate
+
+        generate(BENCH_SCENARIO, path, frames=frames, seed=BENCH_SEED)
+    return path
+
+
+def run_speed(input_spec: str | None, profile: str, frames: int = 300) -> SpeedResult:
+    input_spec = input_spec or str(bench_recording(frames))
+    with tempfile.TemporaryDirectory(prefix="fieldsize-bench-") as tmp:
+        stats, outputs = survey(input_spec, profile, Path(tmp), max_frames=frames)
+        size = outputs.recording.stat().st_size / 1e6 if outputs.recording and outputs.recording.exists() else 0.0
+    return SpeedResult(input_spec, profile, stats, size)

@@ -1,0 +1,38 @@
+"""`fieldsize`: the Typer application. Each command group lives in its own module."""
+
+from __future__ import annotations
+
+import typer
+
+from fieldsize import __version__
+from fieldsize.cli import bench, plugins, record, survey, synth
+
+app = typer.Typer(
+    name="fieldsize",
+    help="Measure fruit position and size with depth cameras: calibrate, survey, export, review.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+app.command("survey")(survey.survey_command)
+app.command("synth")(synth.synth_command)
+app.command("record")(record.record_command)
+app.add_typer(plugins.app, name="plugins")
+app.add_typer(bench.app, name="bench")
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"fieldsize {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+) -> None:
+    pass
+
+
+def main() -> None:
+    app()

@@ -1,0 +1,113 @@
+"""`fieldsize survey`: measure every fruit in a recording, a folder of frames or a live camera."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from fieldsize.cli.edge import console, err_console, handle_errors
+from fieldsize.pipeline import SurveyStats
+from fieldsize.profile import DEFAULT_PROFILE
+from fieldsize.sample import ensure_sample, sample_path
+from fieldsize.survey import SurveyOutputs, survey
+from fieldsize.types import FrameResult
+
+
+def default_out_dir() -> Path:
+    return Path("fieldsize-runs") / time.strftime("survey-%Y%m%d-%H%M%S")
+
+
+def _sample_input() -> str:
+    if not sample_path().is_file():
+        err_console.print("no input given: generating the built-in sample row recording (once) ...")
+        with Progress(TextColumn("sample"), BarColumn(), MofNCompleteColumn(), console=err_console) as bar:
+            task = bar.add_task("sample", total=None)
+            path = ensure_sample(lambda done, total: bar.update(task, completed=done, total=total))
+    else:
+        path = ensure_sample()
+    err_console.print(f"surveying the built-in sample {path}")
+    return str(path)
+
+
+def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
+    table = Table(title="survey summary", show_header=True, header_style="bold")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+    table.add_row("frames", str(stats.frames))
+    table.add_row("detections", str(stats.detections))
+    table.add_row("sized", str(stats.sized))
+    for label, values in (("height mm", stats.heights_mm), ("width mm", stats.widths_mm)):
+        if values:
+            a = np.asarray(values)
+            sd = a.std(ddof=1) if a.size > 1 else 0.0
+            table.add_row(f"{label} mean / SD", f"{a.mean():.1f} / {sd:.1f}")
+        else:
+            table.add_row(f"{label} mean / SD", "-")
+    for name, count in sorted(stats.classes.items()):
+        table.add_row(f"class {name}", str(count))
+    for name, count in sorted(stats.flags.items()):
+        table.add_row(f"flag {name}", str(count))
+    table.add_row("frames / s", f"{stats.fps:.1f}")
+    per_frame = stats.ms_per_frame()
+    table.add_row("ms per frame", "  ".join(f"{k} {v:.1f}" for k, v in per_frame.items()))
+    table.add_row("detections.csv", str(outputs.detections_csv))
+    if outputs.recording is not None:
+        table.add_row("recording", str(outputs.recording))
+    table.add_row("manifest", str(outputs.manifest))
+    return table
+
+
+@handle_errors
+def survey_command(
+    input: Annotated[
+        str | None,
+        typer.Argument(help="A .db3/.bag recording, a folder of frames, or 'live'. Default: the built-in sample."),
+    ] = None,
+    profile: Annotated[str, typer.Option("--profile", "-p", help="Profile name or YAML path.")] = DEFAULT_PROFILE,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder (default fieldsize-runs/survey-<time>).")] = None,
+    max_frames: Annotated[int | None, typer.Option("--max-frames", min=1, help="Stop after this many frames.")] = None,
+    no_rerun: Annotated[bool, typer.Option("--no-rerun", help="Do not write recording.rrd.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+) -> None:
+    """Detect, locate and size every fruit, writing detections.csv, recording.rrd and manifest.json."""
+    input_spec = input if input is not None else _sample_input()
+    out_dir = out or default_out_dir()
+    progress = Progress(
+        TextColumn("[bold]survey"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("{task.fields[fps]:.1f} frames/s  {task.fields[dets]} detections"),
+        TimeElapsedColumn(),
+        console=err_console,
+        disable=quiet,
+        transient=True,
+    )
+    task: Any = None
+
+    def on_start(source: Any) -> None:
+        total = source.info.get("frame_count")
+        if max_frames is not None and total is not None:
+            total = min(total, max_frames)
+        nonlocal task
+        task = progress.add_task("survey", total=total, fps=0.0, dets=0)
+
+    def on_frame(result: FrameResult, stats: SurveyStats) -> None:
+        progress.update(task, advance=1, fps=stats.fps, dets=stats.detections)
+
+    with progress:
+        stats, outputs = survey(
+            input_spec,
+            profile,
+            out_dir,
+            on_frame=on_frame,
+            on_start=on_start,
+            max_frames=max_frames,
+            rerun=False if no_rerun else None,
+        )
+    console.print(summary_table(stats, outputs))

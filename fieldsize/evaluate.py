@@ -1,0 +1,101 @@
+"""Score measurements against ground truth: match boxes, then RMSE and bias of X, Y, Z, height, width.
+
+Matching is one-to-one per frame by box IoU (Hungarian assignment, IoU >= `min_iou`). Errors are
+estimate - truth, so a positive bias means the method overestimates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+QUANTITIES = ("x_mm", "y_mm", "z_mm", "height_mm", "width_mm")
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """IoU of every box in a (N, 4) against every box in b (M, 4), xyxy."""
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+    x1 = np.maximum(a[:, None, 0], b[None, :, 0])
+    y1 = np.maximum(a[:, None, 1], b[None, :, 1])
+    x2 = np.minimum(a[:, None, 2], b[None, :, 2])
+    y2 = np.minimum(a[:, None, 3], b[None, :, 3])
+    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+    area_a = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
+    area_b = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
+    union = area_a[:, None] + area_b[None, :] - inter
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(union > 0, inter / union, 0.0)
+
+
+def match(pred_xyxy: np.ndarray, true_xyxy: np.ndarray, min_iou: float = 0.5) -> list[tuple[int, int]]:
+    """Pairs (pred index, truth index) of a one-to-one assignment maximising IoU."""
+    if len(pred_xyxy) == 0 or len(true_xyxy) == 0:
+        return []
+    iou = box_iou(pred_xyxy, true_xyxy)
+    rows, cols = linear_sum_assignment(-iou)
+    return [(int(r), int(c)) for r, c in zip(rows, cols) if iou[r, c] >= min_iou]
+
+
+@dataclass
+class Score:
+    """Accumulated errors of one method over many frames."""
+
+    errors: dict[str, list[float]] = field(default_factory=lambda: {q: [] for q in QUANTITIES})
+    truths: int = 0  # truth fruit the method should locate
+    matched: int = 0  # of which a detection was matched
+    located: int = 0  # of which the method gave a finite position and size
+    false_positives: int = 0
+
+    def add(self, estimate: dict[str, float], truth: dict[str, float]) -> None:
+        for q in QUANTITIES:
+            self.errors[q].append(float(estimate[q]) - float(truth[q]))
+
+    def rmse(self, q: str) -> float:
+        e = np.asarray(self.errors[q])
+        return float(np.sqrt(np.mean(e**2))) if e.size else float("nan")
+
+    def bias(self, q: str) -> float:
+        e = np.asarray(self.errors[q])
+        return float(np.mean(e)) if e.size else float("nan")
+
+    @property
+    def location_rate(self) -> float:
+        return self.located / self.truths if self.truths else float("nan")
+
+    def to_dict(self) -> dict[str, float]:
+        out: dict[str, float] = {}
+        for q in QUANTITIES:
+            out[f"rmse_{q}"] = self.rmse(q)
+            out[f"bias_{q}"] = self.bias(q)
+        out.update(
+            truths=self.truths,
+            matched=self.matched,
+            located=self.located,
+            false_positives=self.false_positives,
+            location_rate=self.location_rate,
+        )
+        return out
+
+
+def score_frame(
+    score: Score,
+    pred_xyxy: np.ndarray,
+    pred_values: dict[str, np.ndarray],
+    truth_xyxy: np.ndarray,
+    truth_values: dict[str, np.ndarray],
+    min_iou: float = 0.5,
+) -> list[tuple[int, int]]:
+    """Add one frame's matched errors to `score`; returns the pairs it matched."""
+    pairs = match(pred_xyxy, truth_xyxy, min_iou)
+    score.truths += len(truth_xyxy)
+    score.matched += len(pairs)
+    score.false_positives += len(pred_xyxy) - len(pairs)
+    for p, t in pairs:
+        estimate = {q: pred_values[q][p] for q in QUANTITIES}
+        if all(np.isfinite(v) for v in estimate.values()):
+            score.located += 1
+            score.add(estimate, {q: truth_values[q][t] for q in QUANTITIES})
+    return pairs

@@ -1,0 +1,127 @@
+"""The one frame loop: source -> detect -> sample -> size -> sinks, with time per stage."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fieldsize.types import Flag, FrameResult
+
+STAGES = ("decode", "align", "detect", "sample", "size", "log")
+
+
+@dataclass
+class SurveyStats:
+    """What a survey did: counts, sizes for the summary, and milliseconds spent per stage."""
+
+    frames: int = 0
+    detections: int = 0
+    sized: int = 0
+    heights_mm: list[float] = field(default_factory=list)
+    widths_mm: list[float] = field(default_factory=list)
+    classes: dict[str, int] = field(default_factory=dict)
+    flags: dict[str, int] = field(default_factory=dict)
+    stage_ms: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
+    wall_s: float = 0.0
+
+    def add(self, result: FrameResult) -> None:
+        self.frames += 1
+        self.detections += len(result)
+        m = result.measurements
+        ok = np.isfinite(m.height_mm) & np.isfinite(m.width_mm)
+        self.sized += int(ok.sum())
+        self.heights_mm.extend(m.height_mm[ok].tolist())
+        self.widths_mm.extend(m.width_mm[ok].tolist())
+        for name in result.detections.class_name:
+            self.classes[str(name)] = self.classes.get(str(name), 0) + 1
+        for value in result.flags:
+            for flag in Flag:
+                if flag.value and int(value) & flag.value:
+                    key = flag.name.lower()  # type: ignore[union-attr]
+                    self.flags[key] = self.flags.get(key, 0) + 1
+
+    @property
+    def fps(self) -> float:
+        return self.frames / self.wall_s if self.wall_s > 0 else math.nan
+
+    def ms_per_frame(self) -> dict[str, float]:
+        n = max(self.frames, 1)
+        return {stage: ms / n for stage, ms in self.stage_ms.items()}
+
+    def to_dict(self) -> dict[str, Any]:
+        def stats(values: list[float]) -> dict[str, float | None]:
+            if not values:
+                return {"mean": None, "sd": None}
+            a = np.asarray(values)
+            return {"mean": float(a.mean()), "sd": float(a.std(ddof=1)) if a.size > 1 else 0.0}
+
+        return {
+            "frames": self.frames,
+            "detections": self.detections,
+            "sized": self.sized,
+            "height_mm": stats(self.heights_mm),
+            "width_mm": stats(self.widths_mm),
+            "classes": self.classes,
+            "flags": self.flags,
+            "frames_per_s": None if math.isnan(self.fps) else round(self.fps, 2),
+            "ms_per_frame": {k: round(v, 3) for k, v in self.ms_per_frame().items()},
+        }
+
+
+def run(
+    frames: Iterable[Any],
+    detector: Any,
+    sampler: Any,
+    sizer: Any,
+    sinks: list[Any],
+    source_timings: dict[str, float] | None = None,
+    on_frame: Callable[[FrameResult, SurveyStats], None] | None = None,
+    max_frames: int | None = None,
+    stats: SurveyStats | None = None,
+) -> SurveyStats:
+    """Measure every frame and hand each result to every sink as soon as it is done.
+
+    `source_timings` is the source's running total of decode/align time, read after each frame. The
+    stats object is updated in place, so a caller that catches an exception still has the counts.
+    """
+    stats = stats if stats is not None else SurveyStats()
+    seen_source = dict(source_timings or {})
+    start = time.perf_counter()
+    iterator = iter(frames)
+    while max_frames is None or stats.frames < max_frames:
+        try:
+            frame = next(iterator)
+        except StopIteration:
+            break
+        finally:
+            stats.wall_s = time.perf_counter() - start
+        if source_timings is not None:
+            for stage in ("decode", "align"):
+                total = source_timings.get(stage, 0.0)
+                stats.stage_ms[stage] += total - seen_source.get(stage, 0.0)
+                seen_source[stage] = total
+        t0 = time.perf_counter()
+        detections = detector.detect(frame)
+        t1 = time.perf_counter()
+        samples = sampler.sample(frame, detections)
+        t2 = time.perf_counter()
+        measurements = sizer.size(frame, detections, samples)
+        t3 = time.perf_counter()
+        timings = {"detect": (t1 - t0) * 1e3, "sample": (t2 - t1) * 1e3, "size": (t3 - t2) * 1e3}
+        result = FrameResult(frame, detections, samples, measurements, timings)
+        for sink in sinks:
+            sink.write(result)
+        t4 = time.perf_counter()
+        timings["log"] = (t4 - t3) * 1e3
+        for stage, ms in timings.items():
+            stats.stage_ms[stage] += ms
+        stats.add(result)
+        stats.wall_s = time.perf_counter() - start
+        if on_frame is not None:
+            on_frame(result, stats)
+    return stats

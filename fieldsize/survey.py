@@ -1,0 +1,100 @@
+"""A survey run: profile + input -> DIR/detections.csv, DIR/recording.rrd, DIR/manifest.json.
+
+Everything is written while frames are measured; when anything fails (a truncated recording, a full
+disk, Ctrl-C) the outputs hold every finished frame and the manifest says how the run ended.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from fieldsize import profile as profiles
+from fieldsize.errors import FieldsizeError, SinkError
+from fieldsize.pipeline import SurveyStats, run
+from fieldsize.sinks import CsvSink, ManifestWriter, RerunSink
+from fieldsize.sources import open_source
+from fieldsize.types import FrameResult
+
+
+@dataclass
+class SurveyOutputs:
+    out_dir: Path
+    detections_csv: Path
+    recording: Path | None
+    manifest: Path
+
+
+def prepare_out_dir(out_dir: Path) -> SurveyOutputs:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SinkError(f"cannot create output folder {out_dir}: {exc.strerror}") from None
+    return SurveyOutputs(out_dir, out_dir / "detections.csv", out_dir / "recording.rrd", out_dir / "manifest.json")
+
+
+def survey(
+    input_spec: str,
+    profile_name: str,
+    out_dir: Path,
+    on_frame: Callable[[FrameResult, SurveyStats], None] | None = None,
+    on_start: Callable[[Any], None] | None = None,
+    max_frames: int | None = None,
+    rerun: bool | None = None,
+) -> tuple[SurveyStats, SurveyOutputs]:
+    """Run one survey. Raises FieldsizeError (after closing every output) when the run cannot finish."""
+    prof, prof_path = profiles.load(profile_name)
+    detector, sampler, sizer = profiles.build_plugins(prof)
+    log_rerun = prof.recording.rerun if rerun is None else rerun
+    outputs = prepare_out_dir(out_dir)
+    if not log_rerun:
+        outputs.recording = None
+    stats = SurveyStats()
+    with open_source(input_spec) as source:
+        if on_start is not None:
+            on_start(source)
+        with contextlib.ExitStack() as stack:
+            manifest = stack.enter_context(
+                ManifestWriter(
+                    outputs.manifest,
+                    profile=prof.model_dump(mode="json"),
+                    profile_path=str(prof_path),
+                    plugins={
+                        kind: {
+                            "name": plugin.plugin_name,
+                            "version": plugin.plugin_version,
+                            "options": profiles.resolved_options(plugin),
+                        }
+                        for kind, plugin in (("detector", detector), ("sampler", sampler), ("sizer", sizer))
+                    },
+                    input_path=input_spec,
+                    source_info=source.info,
+                )
+            )
+            sinks: list[Any] = [stack.enter_context(CsvSink(outputs.detections_csv))]
+            if outputs.recording is not None:
+                sinks.append(
+                    stack.enter_context(
+                        RerunSink(
+                            outputs.recording,
+                            jpeg_quality=prof.recording.jpeg_quality,
+                            log_depth=prof.recording.depth,
+                        )
+                    )
+                )
+            sinks.append(manifest)
+            try:
+                run(source, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats)
+            except FieldsizeError as exc:
+                manifest.finish(stats.to_dict(), status=f"failed: {exc}")
+                if stats.frames == 0:
+                    raise
+                raise type(exc)(f"{exc} ({stats.frames} frames measured before it are in {out_dir})") from exc
+            except KeyboardInterrupt:
+                manifest.finish(stats.to_dict(), status="interrupted")
+                raise
+            manifest.finish(stats.to_dict(), status="complete")
+    return stats, outputs
