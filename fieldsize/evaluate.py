@@ -7,6 +7,7 @@ estimate - truth, so a positive bias means the method overestimates.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -99,3 +100,36 @@ def score_frame(
             score.located += 1
             score.add(estimate, {q: truth_values[q][t] for q in QUANTITIES})
     return pairs
+
+
+TRUTH_COLUMNS = ("frame", "fruit_id", "x_mm", "y_mm", "z_mm", "height_mm", "width_mm", "x1", "y1", "x2", "y2")
+
+
+def read_truth(path: str | Path) -> dict[int, dict[str, np.ndarray]]:
+    """A ground-truth CSV (the synth's, or one a user measured by hand) as per-frame columns.
+
+    Required columns: TRUTH_COLUMNS; `visible_fraction` defaults to 1. Extra columns are kept as strings.
+    """
+    import csv
+
+    rows_by_frame: dict[int, list[dict[str, str]]] = {}
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        missing = [c for c in TRUTH_COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path}: ground truth lacks columns {', '.join(missing)}")
+        for row in reader:
+            rows_by_frame.setdefault(int(row["frame"]), []).append(row)
+    out: dict[int, dict[str, np.ndarray]] = {}
+    for frame, rows in rows_by_frame.items():
+        cols: dict[str, np.ndarray] = {}
+        for key in rows[0]:
+            values = [r[key] for r in rows]
+            try:
+                cols[key] = np.asarray(values, dtype=np.float64)
+            except ValueError:
+                cols[key] = np.asarray(values, dtype=object)
+        cols.setdefault("visible_fraction", np.ones(len(rows)))
+        cols["xyxy"] = np.stack([cols["x1"], cols["y1"], cols["x2"], cols["y2"]], axis=1)
+        out[frame] = cols
+    return out

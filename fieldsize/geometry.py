@@ -11,6 +11,8 @@ import numpy as np
 
 from fieldsize.types import CameraIntrinsics, Extrinsics
 
+_MAX_FOOTPRINT_PX = 8  # a depth pixel covers at most this many colour pixels a side
+
 
 def _undistort(intr: CameraIntrinsics, uv: np.ndarray) -> np.ndarray:
     if not intr.has_distortion:
@@ -55,50 +57,57 @@ def register_depth(
     depth_to_color: Extrinsics,
     depth_scale: float,
 ) -> np.ndarray:
-    """Re-project a depth image into the colour camera (z-buffered forward splat, 2x2 footprint).
+    """Re-project a depth image into the colour camera (z-buffered forward splat of each pixel's footprint).
 
-    Returns uint16 depth in the same units, of the colour image's size, 0 where nothing maps. Each depth
-    pixel is moved to 3D, transformed, projected into colour and written to the pixels its footprint
-    covers, keeping the nearest value, which avoids the holes a one-pixel splat leaves when the colour
-    camera has the higher resolution.
+    Returns uint16 depth in the same units, of the colour image's size, 0 where nothing maps; values are
+    z in the colour camera. Each depth pixel's centre and four corners are moved to 3D at its depth,
+    transformed and projected into colour; it is written to every colour pixel whose centre lies in
+    the box around the projected corners (or, for a footprint smaller than a pixel, to the pixel under its centre),
+    keeping the nearest value. A higher-resolution colour image so gets no holes, and one at the same
+    resolution gets exactly one depth pixel per colour pixel.
     """
     h, w = depth.shape
     if (w, h) != (depth_intr.width, depth_intr.height):
         raise ValueError(f"depth image is {w}x{h} but its intrinsics say {depth_intr.width}x{depth_intr.height}")
+    out = np.zeros((color_intr.height, color_intr.width), np.uint16)
     vs, us = np.nonzero(depth)
     if vs.size == 0:
-        return np.zeros((color_intr.height, color_intr.width), np.uint16)
-    z_m = depth[vs, us].astype(np.float64) * depth_scale
-    # Two opposite corners of each depth pixel bound where it lands in colour.
-    out = np.zeros((color_intr.height, color_intr.width), np.uint16)
-    best = np.full(out.shape, np.inf)
-    corners = []
-    for du in (-0.5, 0.5):
-        uv = np.stack([us + du, vs + du], axis=1)
-        pts = deproject(depth_intr, uv, z_m * 1000.0) / 1000.0
-        pts = depth_to_color.apply(pts)
-        corners.append(project(color_intr, pts * 1000.0))
-    a, b = corners
-    centre = depth_to_color.apply(deproject(depth_intr, np.stack([us, vs], axis=1), z_m * 1000.0) / 1000.0)
-    z_color = np.clip(np.round(centre[:, 2] / depth_scale), 1, 65535).astype(np.uint16)
-    u0 = np.floor(np.minimum(a[:, 0], b[:, 0]) + 0.5)
-    v0 = np.floor(np.minimum(a[:, 1], b[:, 1]) + 0.5)
-    u1 = np.floor(np.maximum(a[:, 0], b[:, 0]) - 0.5)
-    v1 = np.floor(np.maximum(a[:, 1], b[:, 1]) - 0.5)
-    ok = np.isfinite(u0) & np.isfinite(v0)
-    u0, v0, u1, v1, zv = u0[ok], v0[ok], np.maximum(u1[ok], u0[ok]), np.maximum(v1[ok], v0[ok]), z_color[ok]
-    # Footprints are small (usually 1-2 px a side), so loop over the few offsets rather than pixels.
-    span_u = int(min(np.max(u1 - u0, initial=0), 4))
-    span_v = int(min(np.max(v1 - v0, initial=0), 4))
-    for dv in range(span_v + 1):
-        for du in range(span_u + 1):
-            uu = u0 + du
-            vv = v0 + dv
-            m = (uu <= u1) & (vv <= v1) & (uu >= 0) & (vv >= 0) & (uu < color_intr.width) & (vv < color_intr.height)
-            ui, vi, zi = uu[m].astype(np.int64), vv[m].astype(np.int64), zv[m]
-            order = np.argsort(-zi.astype(np.int64), kind="stable")  # far first, so near ones win on write
-            ui, vi, zi = ui[order], vi[order], zi[order]
-            nearer = zi < best[vi, ui]
-            out[vi[nearer], ui[nearer]] = zi[nearer]
-            best[vi[nearer], ui[nearer]] = zi[nearer]
+        return out
+    z_mm = depth[vs, us].astype(np.float64) * depth_scale * 1000.0
+
+    def to_color(du: float, dv: float) -> np.ndarray:
+        pts_mm = deproject(depth_intr, np.stack([us + du, vs + dv], axis=1), z_mm)
+        return depth_to_color.apply(pts_mm / 1000.0) * 1000.0
+
+    centre = to_color(0.0, 0.0)
+    c = project(color_intr, centre)
+    corners = np.stack([project(color_intr, to_color(du, dv)) for du in (-0.5, 0.5) for dv in (-0.5, 0.5)])
+    lo, hi = corners.min(axis=0), corners.max(axis=0)  # NaN (behind the camera) stays NaN
+    ok = np.isfinite(c).all(axis=1) & np.isfinite(lo).all(axis=1) & np.isfinite(hi).all(axis=1)
+    if not ok.any():
+        return out
+    c, lo, hi = c[ok], lo[ok], hi[ok]
+    z_out = np.clip(np.round(centre[ok, 2] / 1000.0 / depth_scale), 1, 65535).astype(np.uint16)
+    # Colour pixel k is covered when its centre is in [lo, hi); none covered -> the pixel under the centre.
+    first = np.ceil(lo)
+    last = np.ceil(hi) - 1
+    empty = last < first
+    first = np.where(empty, np.floor(c + 0.5), first)
+    last = np.where(empty, first, last)
+    span = np.clip(last - first, 0, _MAX_FOOTPRINT_PX - 1).astype(np.int64)
+    # Footprints span a few pixels (the colour/depth focal ratio), so loop over offsets, not pixels.
+    targets, values = [], []
+    for dv in range(int(span[:, 1].max()) + 1):
+        for du in range(int(span[:, 0].max()) + 1):
+            uu = first[:, 0] + du
+            vv = first[:, 1] + dv
+            m = (du <= span[:, 0]) & (dv <= span[:, 1])
+            m &= (uu >= 0) & (vv >= 0) & (uu < color_intr.width) & (vv < color_intr.height)
+            targets.append(vv[m].astype(np.int64) * color_intr.width + uu[m].astype(np.int64))
+            values.append(z_out[m])
+    none = np.iinfo(np.uint32).max
+    nearest = np.full(out.size, none, np.uint32)
+    np.minimum.at(nearest, np.concatenate(targets), np.concatenate(values).astype(np.uint32))
+    hit = nearest != none
+    out.reshape(-1)[hit] = nearest[hit]
     return out

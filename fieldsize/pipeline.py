@@ -20,6 +20,7 @@ class SurveyStats:
     """What a survey did: counts, sizes for the summary, and milliseconds spent per stage."""
 
     frames: int = 0
+    empty_depth_frames: int = 0  # frames whose depth image holds no valid pixel at all
     detections: int = 0
     sized: int = 0
     heights_mm: list[float] = field(default_factory=list)
@@ -31,6 +32,8 @@ class SurveyStats:
 
     def add(self, result: FrameResult) -> None:
         self.frames += 1
+        if not result.frame.depth.any():
+            self.empty_depth_frames += 1
         self.detections += len(result)
         m = result.measurements
         ok = np.isfinite(m.height_mm) & np.isfinite(m.width_mm)
@@ -62,6 +65,7 @@ class SurveyStats:
 
         return {
             "frames": self.frames,
+            "empty_depth_frames": self.empty_depth_frames,
             "detections": self.detections,
             "sized": self.sized,
             "height_mm": stats(self.heights_mm),

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from fieldsize import profile as profiles
-from fieldsize.errors import FieldsizeError, SinkError
+from fieldsize.errors import FieldsizeError, SinkError, SourceError
 from fieldsize.pipeline import SurveyStats, run
 from fieldsize.sinks import CsvSink, ManifestWriter, RerunSink
 from fieldsize.sources import open_source
@@ -96,5 +96,16 @@ def survey(
             except KeyboardInterrupt:
                 manifest.finish(stats.to_dict(), status="interrupted")
                 raise
+            if stats.frames and stats.empty_depth_frames == stats.frames:
+                message = (
+                    f"depth is empty (all zero) in all {stats.frames} frames of {input_spec}: "
+                    "nothing could be located (is the depth stream recorded and the emitter on?)"
+                )
+                manifest.finish(stats.to_dict(), status=f"failed: {message}")
+                raise SourceError(message)
+            if stats.frames == 0:
+                message = f"{input_spec} holds no frames"
+                manifest.finish(stats.to_dict(), status=f"failed: {message}")
+                raise SourceError(message)
             manifest.finish(stats.to_dict(), status="complete")
     return stats, outputs

@@ -23,3 +23,15 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"third-party test data not found at {SHARED_DATA} (see shared/data/PROVENANCE.md)")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def lab_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small synthetic `lab` recording (7 fruit, 6 frames) with its truth CSV beside it."""
+    from fieldsize.synth import generate
+
+    folder = tmp_path_factory.mktemp("lab")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(folder))
+        result = generate("lab", folder / "lab.db3", frames=6, seed=3)
+    return result.recording

@@ -37,3 +37,35 @@ def speed(
         write.parent.mkdir(parents=True, exist_ok=True)
         write.write_text(report, encoding="utf-8")
         console.print(f"wrote {write}")
+
+
+@app.command("accuracy")
+@handle_errors
+def accuracy(
+    scenario: Annotated[list[str], typer.Option("--scenario", "-s", help="Synthetic scenario(s) to score.")] = ["lab"],  # noqa: B006
+    seeds: Annotated[list[int], typer.Option("--seed", help="Scene seeds (one recording each).")] = [0, 1, 2],  # noqa: B006
+    frames: Annotated[int | None, typer.Option("--frames", "-n", min=1, help="Frames per recording.")] = None,
+    method: Annotated[
+        list[str] | None, typer.Option("--method", "-m", help="SAMPLER+SIZER, repeatable (default: the built-in set).")
+    ] = None,
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """RMSE and bias of X, Y, Z, height and width per method, location rate and ms per fruit."""
+    from fieldsize.bench.accuracy import DEFAULT_METHODS, markdown, run_accuracy
+    from fieldsize.errors import ConfigError
+
+    pairs = list(DEFAULT_METHODS)
+    if method:
+        pairs = []
+        for m in method:
+            if "+" not in m:
+                raise ConfigError(f"--method '{m}': expected SAMPLER+SIZER, e.g. kmeans-planar+depth-contour")
+            s, z = m.split("+", 1)
+            pairs.append((s, z))
+    results = run_accuracy(scenario, seeds, frames, pairs)
+    report = markdown(results, _command_line())
+    console.print(report, markup=False)
+    if write is not None:
+        write.parent.mkdir(parents=True, exist_ok=True)
+        write.write_text(report, encoding="utf-8")
+        console.print(f"wrote {write}")

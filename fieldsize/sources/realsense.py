@@ -1,0 +1,519 @@
+"""RealSense input: recordings (.db3, ROS1 .bag) played back without frame loss, and live D4xx cameras.
+
+Both go through the same frame building: depth is aligned to colour with `rs.align`, colour is turned
+into RGB whatever the stream format, and the intrinsics, extrinsic and depth units come from the
+stream profiles and the depth sensor. pyrealsense2 is imported only when a source is opened, so the
+package imports on machines without libusb.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import timedelta
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import cv2
+import numpy as np
+
+from fieldsize.errors import NoCameraError, SourceError
+from fieldsize.sources.base import Source
+from fieldsize.types import CameraIntrinsics, Extrinsics, Frame
+
+RECORDING_SUFFIXES = (".db3", ".bag")
+_POLL_MS = 100  # how long one wait for a played-back frame lasts before the playback status is checked
+_STALL_S = 10.0  # a playback that neither delivers nor stops for this long is reported as stalled
+_LIVE_TIMEOUT_MS = 5000
+
+
+def _rs() -> Any:
+    try:
+        import pyrealsense2 as rs
+    except ImportError as exc:  # missing libusb is the usual cause
+        raise SourceError(f"pyrealsense2 is not usable: {exc}") from None
+    return rs
+
+
+def _float32_clean(value: float) -> float:
+    """The SDK stores floats as float32: 0.001 comes back as 0.0010000000474974513. Keep 7 digits."""
+    return float(f"{value:.7g}")
+
+
+def color_to_rgb(buffer: np.ndarray, fmt: str, width: int, height: int) -> np.ndarray:
+    """A colour frame's pixels in stream format `fmt` (rgb8, bgr8, rgba8, bgra8, yuyv, uyvy, y8, mjpeg) -> RGB uint8 copy."""
+    data = np.asarray(buffer)
+    if fmt == "rgb8":
+        return data.reshape(height, width, 3).copy()
+    if fmt == "bgr8":
+        return np.ascontiguousarray(data.reshape(height, width, 3)[..., ::-1])
+    if fmt == "rgba8":
+        return np.ascontiguousarray(data.reshape(height, width, 4)[..., :3])
+    if fmt == "bgra8":
+        return np.ascontiguousarray(data.reshape(height, width, 4)[..., 2::-1])
+    if fmt in ("yuyv", "uyvy"):
+        code = cv2.COLOR_YUV2RGB_YUYV if fmt == "yuyv" else cv2.COLOR_YUV2RGB_UYVY
+        return cv2.cvtColor(np.ascontiguousarray(data).reshape(height, width, 2), code)
+    if fmt == "y8":
+        return np.repeat(data.reshape(height, width, 1), 3, axis=2)
+    if fmt == "mjpeg":
+        bgr = cv2.imdecode(np.frombuffer(data.tobytes(), np.uint8), cv2.IMREAD_COLOR)
+        if bgr is None or bgr.shape[:2] != (height, width):
+            raise SourceError(f"a colour frame's MJPEG data could not be decoded as {width}x{height}")
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    raise SourceError(
+        f"colour stream format '{fmt}' is not supported (supported: rgb8, bgr8, rgba8, bgra8, yuyv, uyvy, y8, mjpeg)"
+    )
+
+
+def _intrinsics(rs_intr: Any) -> CameraIntrinsics:
+    return CameraIntrinsics(
+        width=int(rs_intr.width),
+        height=int(rs_intr.height),
+        fx=float(rs_intr.fx),
+        fy=float(rs_intr.fy),
+        cx=float(rs_intr.ppx),
+        cy=float(rs_intr.ppy),
+        coeffs=tuple(float(c) for c in rs_intr.coeffs),
+    )
+
+
+def _describe_streams(profile: Any) -> list[dict[str, Any]]:
+    streams = []
+    for s in profile.get_streams():
+        entry: dict[str, Any] = {"stream": s.stream_type().name, "format": s.format().name, "fps": int(s.fps())}
+        if s.is_video_stream_profile():
+            v = s.as_video_stream_profile()
+            entry.update(width=int(v.width()), height=int(v.height()))
+        streams.append(entry)
+    return streams
+
+
+def _streams_text(streams: list[dict[str, Any]]) -> str:
+    return ", ".join(f"{s['stream']} {s.get('width', '?')}x{s.get('height', '?')} {s['format']}" for s in streams) or "none"
+
+
+@dataclass(frozen=True)
+class StreamModel:
+    """What every frame of one pipeline shares: camera models, the depth-to-colour extrinsic, depth units."""
+
+    color: CameraIntrinsics
+    depth: CameraIntrinsics
+    depth_to_color: Extrinsics
+    depth_scale: float
+    color_distortion_model: str
+    depth_distortion_model: str
+
+    @classmethod
+    def from_profile(cls, rs: Any, profile: Any) -> StreamModel:
+        streams = _describe_streams(profile)
+        kinds = {s["stream"] for s in streams}
+        for needed in ("depth", "color"):
+            if needed not in kinds:
+                raise SourceError(f"no {needed} stream (streams found: {_streams_text(streams)})")
+        color_profile = profile.get_stream(rs.stream.color).as_video_stream_profile()
+        depth_profile = profile.get_stream(rs.stream.depth).as_video_stream_profile()
+        ci, di = color_profile.get_intrinsics(), depth_profile.get_intrinsics()
+        ext = depth_profile.get_extrinsics_to(color_profile)
+        rotation = np.array(ext.rotation, dtype=np.float64).reshape(3, 3).T  # librealsense stores column-major
+        try:
+            depth_scale = profile.get_device().first_depth_sensor().get_depth_scale()
+        except RuntimeError as exc:
+            raise SourceError(f"the depth sensor reports no depth units: {exc}") from None
+        return cls(
+            color=_intrinsics(ci),
+            depth=_intrinsics(di),
+            depth_to_color=Extrinsics(rotation, np.array(ext.translation, dtype=np.float64)),
+            depth_scale=_float32_clean(depth_scale),
+            color_distortion_model=ci.model.name,
+            depth_distortion_model=di.model.name,
+        )
+
+    def to_info(self) -> dict[str, Any]:
+        return {
+            "color_intrinsics": {**self.color.to_dict(), "model": self.color_distortion_model},
+            "depth_intrinsics": {**self.depth.to_dict(), "model": self.depth_distortion_model},
+            "depth_to_color": self.depth_to_color.to_dict(),
+            "depth_scale": self.depth_scale,
+        }
+
+
+def _device_info(rs: Any, device: Any) -> dict[str, Any]:
+    info: dict[str, Any] = {}
+    for key, field in (
+        ("device", rs.camera_info.name),
+        ("serial", rs.camera_info.serial_number),
+        ("firmware", rs.camera_info.firmware_version),
+        ("product_line", rs.camera_info.product_line),
+    ):
+        info[key] = device.get_info(field) if device.supports(field) else None
+    return info
+
+
+class FrameBuilder:
+    """Turns one `rs.composite_frame` into a `Frame`, aligning depth to colour; shared by playback and live."""
+
+    def __init__(self, rs: Any, model: StreamModel, source: Source) -> None:
+        self._align = rs.align(rs.stream.color)
+        self._model = model
+        self._source = source
+        self.first_timestamp_ms: float | None = None
+
+    def build(self, frameset: Any, index: int) -> Frame | None:
+        """The frame, or None when the set lacks depth or colour (which a synced pipeline rarely gives)."""
+        t0 = time.perf_counter()
+        aligned = self._align.process(frameset)
+        color, depth = aligned.get_color_frame(), aligned.get_depth_frame()
+        t1 = time.perf_counter()
+        if not color or not depth:
+            self._source._add_time("align", (t1 - t0) * 1000.0)
+            return None
+        m = self._model
+        rgb = color_to_rgb(
+            np.asanyarray(color.get_data()), color.get_profile().format().name, m.color.width, m.color.height
+        )
+        depth_units = np.asanyarray(depth.get_data()).reshape(m.color.height, m.color.width).copy()
+        timestamp_ms = float(frameset.get_timestamp())
+        if self.first_timestamp_ms is None:
+            self.first_timestamp_ms = timestamp_ms
+        t2 = time.perf_counter()
+        self._source._add_time("align", (t1 - t0) * 1000.0)
+        self._source._add_time("decode", (t2 - t1) * 1000.0)
+        return Frame(
+            index=index,
+            timestamp_s=(timestamp_ms - self.first_timestamp_ms) / 1000.0,
+            color=rgb,
+            depth=depth_units,
+            depth_scale=m.depth_scale,
+            intrinsics=m.color,
+            depth_intrinsics=m.depth,
+            depth_to_color=m.depth_to_color,
+        )
+
+
+def _check_recording_file(path: Path) -> int | None:
+    """Catch what the SDK reports badly (wrong file, cut file) before it opens the file.
+
+    Returns how many colour frames a .db3 holds (None for .bag), to tell a complete playback from one
+    the SDK ended early on a damaged frame: it stops silently there.
+    """
+    if not path.is_file():
+        raise SourceError(f"recording is not a file: {path}")
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        head = f.read(100)
+    if path.suffix.lower() == ".bag":
+        if not head.startswith(b"#ROSBAG V2.0\n"):
+            raise SourceError(f"not a RealSense recording (no ROS bag header): {path}")
+        return None
+    if not head.startswith(b"SQLite format 3\x00") or len(head) < 100:
+        raise SourceError(f"not a RealSense recording (no SQLite header, {size} bytes): {path}")
+    page_size = struct.unpack(">H", head[16:18])[0]
+    page_size = 65536 if page_size == 1 else page_size
+    pages = struct.unpack(">I", head[28:32])[0]
+    if pages and size < pages * page_size:
+        raise SourceError(f"recording is truncated ({size} of {pages * page_size} bytes): {path}")
+    try:
+        with sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro&immutable=1", uri=True) as db:
+            topics = [name for (name,) in db.execute("SELECT name FROM topics")]
+            (color_frames,) = db.execute(
+                "SELECT COUNT(*) FROM messages JOIN topics ON messages.topic_id = topics.id "
+                "WHERE topics.name LIKE '/device_%/sensor_%/Color_%/image/data%'"
+            ).fetchone()
+    except sqlite3.DatabaseError as exc:
+        if "malformed" in str(exc):
+            raise SourceError(f"recording is truncated or corrupt ({exc}): {path}") from None
+        raise SourceError(f"not a RealSense recording ({exc}): {path}") from None
+    if not any(t.startswith("/device_") for t in topics):
+        raise SourceError(f"not a RealSense recording (an SQLite database without RealSense topics): {path}")
+    return int(color_frames)
+
+
+def _playback_error(exc: RuntimeError, path: Path) -> SourceError:
+    text = str(exc).split("Reason: ", 1)[-1].strip()
+    if "malformed" in text:
+        return SourceError(f"recording is truncated or corrupt: {path} ({text})")
+    if "not a database" in text or "version line" in text or "SQL logic error" in text:
+        return SourceError(f"not a RealSense recording: {path} ({text})")
+    return SourceError(f"cannot play recording {path}: {text}")
+
+
+class RecordingSource(Source):
+    """Plays a RealSense recording (.db3 or ROS1 .bag) as fast as it decodes, every frame, in order.
+
+    Playback runs in non-real-time mode, so the SDK waits for each frame to be taken instead of dropping
+    it. `info` is filled when the source is opened (`with` or the first `frames()`).
+    """
+
+    kind = "realsense-recording"
+
+    def __init__(self, path: str | Path) -> None:
+        super().__init__()
+        self.path = Path(path)
+        if not self.path.exists():
+            raise SourceError(f"recording not found: {self.path}")
+        if self.path.suffix.lower() not in RECORDING_SUFFIXES:
+            raise SourceError(f"a RealSense recording must be .db3 or .bag, not '{self.path.suffix}': {self.path}")
+        self.info["path"] = str(self.path)
+        self._pipeline: Any = None
+        self._builder: FrameBuilder | None = None
+        self._expected_frames: int | None = None
+
+    def open(self) -> None:
+        if self._pipeline is not None:
+            return
+        self._expected_frames = _check_recording_file(self.path)
+        rs = _rs()
+        self._rs = rs
+        pipeline = rs.pipeline()
+        cfg = rs.config()
+        cfg.enable_device_from_file(str(self.path), repeat_playback=False)
+        try:
+            profile = pipeline.start(cfg)
+        except RuntimeError as exc:
+            raise _playback_error(exc, self.path) from None
+        try:
+            device = profile.get_device()
+            playback = device.as_playback()
+            # Start again from the first frame in non-real-time mode: nothing played so far is lost.
+            playback.pause()
+            playback.set_real_time(False)
+            playback.seek(timedelta(0))
+            model = StreamModel.from_profile(rs, profile)
+            self.info.update(_device_info(rs, device))
+            self.info.update(
+                streams=_describe_streams(profile),
+                duration_s=playback.get_duration().total_seconds(),
+                recorded_color_frames=self._expected_frames,
+                **model.to_info(),
+            )
+            playback.resume()
+        except SourceError as exc:
+            pipeline.stop()
+            raise SourceError(f"{self.path}: {exc}") from None
+        except RuntimeError as exc:
+            pipeline.stop()
+            raise _playback_error(exc, self.path) from None
+        self._pipeline, self._playback = pipeline, playback
+        self._builder = FrameBuilder(rs, model, self)
+
+    def close(self) -> None:
+        if self._pipeline is not None:
+            try:
+                self._pipeline.stop()
+            except RuntimeError:
+                pass  # already stopped by the SDK at the end of the file
+            self._pipeline = None
+
+    def __enter__(self) -> RecordingSource:
+        self.open()
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def frames(self) -> Iterator[Frame]:
+        opened_here = self._pipeline is None
+        self.open()
+        try:
+            yield from self._play()
+        finally:
+            if opened_here:
+                self.close()
+
+    def _next_frameset(self) -> Any | None:
+        """The next frameset, or None at the end of the file."""
+        rs = self._rs
+        waited_since = time.perf_counter()
+        stopped_checks = 0
+        while True:
+            try:
+                ok, frameset = self._pipeline.try_wait_for_frames(_POLL_MS)
+            except RuntimeError as exc:
+                raise SourceError(f"{exc}") from None
+            if ok:
+                return frameset
+            if self._playback.current_status() == rs.playback_status.stopped:
+                stopped_checks += 1
+                if stopped_checks > 1:  # one more wait drains a frame still in the syncer
+                    return None
+            elif time.perf_counter() - waited_since > _STALL_S:
+                raise SourceError(f"playback stalled: no frame for {_STALL_S:.0f} s")
+
+    def _play(self) -> Iterator[Frame]:
+        assert self._builder is not None
+        index = 0
+        color_frames = 0
+        while True:
+            t0 = time.perf_counter()
+            try:
+                frameset = self._next_frameset()
+            except SourceError as exc:
+                raise SourceError(f"recording ended early after {index} frames: {self.path} ({exc})") from None
+            if frameset is None:
+                break
+            self._add_time("decode", (time.perf_counter() - t0) * 1000.0)  # the end-of-file wait is not decoding
+            if frameset.get_color_frame():
+                color_frames += 1
+            try:
+                frame = self._builder.build(frameset, index)
+            except RuntimeError as exc:
+                raise SourceError(f"recording ended early after {index} frames: {self.path} ({exc})") from None
+            if frame is None:
+                self.info["incomplete_framesets"] = self.info.get("incomplete_framesets", 0) + 1
+                continue
+            if index == 0:
+                self.info["first_timestamp_ms"] = self._builder.first_timestamp_ms
+            index += 1
+            self.info["frames_read"] = index
+            yield frame
+        self.info["frames_read"] = index
+        if self._expected_frames is not None and color_frames < self._expected_frames:
+            raise SourceError(
+                f"recording is truncated or corrupt: it ended after {index} frames but holds "
+                f"{self._expected_frames} colour frames: {self.path}"
+            )
+
+
+def _connected_serials(rs: Any) -> list[str]:
+    return [d.get_info(rs.camera_info.serial_number) for d in rs.context().query_devices()]
+
+
+def _require_camera(rs: Any, serial: str | None) -> None:
+    serials = _connected_serials(rs)
+    if not serials:
+        raise NoCameraError("no RealSense camera connected (check the USB 3 cable, or use a recording instead)")
+    if serial is not None and serial not in serials:
+        raise NoCameraError(f"no RealSense camera with serial {serial} connected (connected: {', '.join(serials)})")
+
+
+def _live_config(rs: Any, serial: str | None, width: int, height: int, fps: int) -> Any:
+    cfg = rs.config()
+    if serial is not None:
+        cfg.enable_device(serial)
+    cfg.enable_stream(rs.stream.depth, width, height, rs.format.z16, fps)
+    cfg.enable_stream(rs.stream.color, width, height, rs.format.rgb8, fps)
+    return cfg
+
+
+def _start_live(rs: Any, cfg: Any, width: int, height: int, fps: int) -> tuple[Any, Any]:
+    pipeline = rs.pipeline()
+    try:
+        return pipeline, pipeline.start(cfg)
+    except RuntimeError as exc:
+        raise SourceError(f"cannot start the camera at {width}x{height} @ {fps} fps: {exc}") from None
+
+
+class LiveSource(Source):
+    """A connected RealSense D4xx: depth and colour at one resolution, depth aligned to colour.
+
+    `frames` limits how many frames are yielded; None streams until the caller stops iterating.
+    """
+
+    kind = "realsense-live"
+
+    def __init__(
+        self, serial: str | None = None, width: int = 640, height: int = 480, fps: int = 30, frames: int | None = None
+    ) -> None:
+        super().__init__()
+        self.serial, self.width, self.height, self.fps, self.max_frames = serial, width, height, fps, frames
+        self._pipeline: Any = None
+        self._builder: FrameBuilder | None = None
+
+    def open(self) -> None:
+        if self._pipeline is not None:
+            return
+        rs = _rs()
+        _require_camera(rs, self.serial)
+        pipeline, profile = _start_live(rs, _live_config(rs, self.serial, self.width, self.height, self.fps),
+                                        self.width, self.height, self.fps)
+        try:
+            model = StreamModel.from_profile(rs, profile)
+        except SourceError:
+            pipeline.stop()
+            raise
+        self.info.update(_device_info(rs, profile.get_device()))
+        self.info.update(streams=_describe_streams(profile), **model.to_info())
+        self._pipeline = pipeline
+        self._builder = FrameBuilder(rs, model, self)
+
+    def close(self) -> None:
+        if self._pipeline is not None:
+            self._pipeline.stop()
+            self._pipeline = None
+
+    def __enter__(self) -> LiveSource:
+        self.open()
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def frames(self) -> Iterator[Frame]:
+        opened_here = self._pipeline is None
+        self.open()
+        assert self._builder is not None
+        try:
+            index = 0
+            while self.max_frames is None or index < self.max_frames:
+                t0 = time.perf_counter()
+                try:
+                    frameset = self._pipeline.wait_for_frames(_LIVE_TIMEOUT_MS)
+                except RuntimeError as exc:
+                    raise SourceError(f"the camera stopped sending frames after {index} frames: {exc}") from None
+                self._add_time("decode", (time.perf_counter() - t0) * 1000.0)
+                frame = self._builder.build(frameset, index)
+                if frame is None:
+                    continue
+                index += 1
+                yield frame
+        finally:
+            if opened_here:
+                self.close()
+
+
+def record_live(
+    out: str | Path,
+    seconds: float | None = None,
+    frames: int | None = None,
+    serial: str | None = None,
+    width: int = 640,
+    height: int = 480,
+    fps: int = 30,
+) -> int:
+    """Record a connected camera to a .db3 file; returns the number of framesets seen while recording.
+
+    Stops after `seconds` or `frames`, whichever comes first; with neither, records until interrupted
+    (Ctrl-C), and the file is closed properly either way.
+    """
+    out = Path(out)
+    if out.suffix != ".db3":
+        raise SourceError(f"recordings are written as .db3 (pyrealsense2 2.59 writes no .bag), not '{out.suffix}': {out}")
+    if seconds is not None and seconds <= 0 or frames is not None and frames <= 0:
+        raise SourceError(f"recording length must be positive, got seconds={seconds}, frames={frames}")
+    rs = _rs()
+    _require_camera(rs, serial)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cfg = _live_config(rs, serial, width, height, fps)
+    cfg.enable_record_to_file(str(out))
+    pipeline, _ = _start_live(rs, cfg, width, height, fps)
+    count = 0
+    started = time.perf_counter()
+    try:
+        while (frames is None or count < frames) and (seconds is None or time.perf_counter() - started < seconds):
+            try:
+                pipeline.wait_for_frames(_LIVE_TIMEOUT_MS)
+            except RuntimeError as exc:
+                raise SourceError(f"the camera stopped sending frames after {count} frames: {exc}") from None
+            count += 1
+    finally:
+        pipeline.stop()  # closes the recording
+    return count

@@ -1,0 +1,156 @@
+"""Render a scenario frame by frame into a RealSense recording, its ground truth and a scene description."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from fieldsize.errors import ConfigError
+from fieldsize.sources.rs_writer import RealSenseWriter
+from fieldsize.synth import depth_model as dm
+from fieldsize.synth.objects import Backdrop
+from fieldsize.synth.raycast import render
+from fieldsize.synth.rig import Pose, Rays, Rig, d435_rig
+from fieldsize.synth.scenarios import FPS, SCENARIOS, Scene
+from fieldsize.synth.shading import shade, specular_map
+from fieldsize.synth.truth import TruthWriter, truth_rows
+
+DEPTH_SCALE_M = 0.001  # the D435 default: depth in millimetres
+OPTICS_BLUR_PX = 0.55  # the colour lens and demosaicing soften edges a little
+GENERATOR_VERSION = 1
+
+
+@dataclass(frozen=True)
+class GenerateResult:
+    recording: Path
+    truth: Path
+    scene: Path
+    frames: int
+    fruit: int  # distinct fruit that appear in at least one frame
+
+
+@dataclass(frozen=True, eq=False)
+class _Geometry:
+    """What does not change while the camera stands still: the clean colour image, truth, the depth prep."""
+
+    colour: np.ndarray
+    truth: list[dict[str, object]]
+    depth: dm.PreparedDepth
+
+
+def output_paths(out: Path) -> tuple[Path, Path, Path]:
+    """(recording, truth CSV, scene JSON) for a requested output path."""
+    out = Path(out)
+    if out.suffix == "":
+        out = out.with_suffix(".db3")
+    if out.suffix != ".db3":
+        raise ConfigError(f"out: recordings are .db3 files, got '{out.name}'")
+    return out, out.with_suffix(".truth.csv"), out.with_suffix(".scene.json")
+
+
+def _render_geometry(scene: Scene, pose: Pose, rig: Rig, rays: tuple[Rays, Rays], model: dm.DepthModel) -> _Geometry:
+    color_view = render(scene.objects, pose, rig.color, rays[0])
+    colour = shade(color_view, scene.lighting, pose.world_to_camera()[0]) * np.float32(scene.exposure)
+    colour = cv2.GaussianBlur(colour, (0, 0), OPTICS_BLUR_PX)
+    length = int(round(scene.motion_blur_px))
+    if length > 1:
+        colour = cv2.blur(colour, (length, 1))
+    depth_pose = pose.compose(rig.depth_to_color)
+    depth_view = render(scene.objects, depth_pose, rig.depth, rays[1])
+    specular = specular_map(depth_view, scene.lighting, depth_pose.world_to_camera()[0])
+    curved = {i: roi for i, roi in depth_view.rois.items() if not isinstance(depth_view.objects[i], Backdrop)}
+    prepared = dm.prepare(model, depth_view.z, depth_view.ids, curved, specular, rig.depth.fx)
+    return _Geometry(colour, truth_rows(0, color_view), prepared)
+
+
+def _sensor_image(clean: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Shot-like noise growing with brightness plus a read-noise floor, then 8-bit quantisation."""
+    sigma = 0.005 + 0.012 * np.sqrt(np.clip(clean, 0.0, 1.0))
+    noisy = clean + sigma * rng.standard_normal(clean.shape, dtype=np.float32)
+    return np.clip(np.rint(noisy * 255.0), 0, 255).astype(np.uint8)
+
+
+def generate(
+    scenario: str,
+    out: Path,
+    frames: int | None = None,
+    seed: int = 0,
+    width: int = 640,
+    height: int = 480,
+    progress: Callable[[int, int], None] | None = None,
+    depth_model: dm.DepthModel | None = None,
+) -> GenerateResult:
+    """Write `<out>.db3` (colour and depth streams), `<out>.truth.csv` and `<out>.scene.json`.
+
+    The same scenario, seed, size and frame count give the same truth bytes and the same pixels.
+    """
+    spec = SCENARIOS.get(scenario)
+    if spec is None:
+        raise ConfigError(f"scenario: unknown '{scenario}', choose one of {', '.join(SCENARIOS)}")
+    count = spec.default_frames if frames is None else int(frames)
+    if count < 1:
+        raise ConfigError(f"frames: must be at least 1, got {count}")
+    if width < 64 or height < 48:
+        raise ConfigError(f"size: at least 64x48 pixels, got {width}x{height}")
+    model = depth_model or dm.DepthModel()
+    recording, truth_path, scene_path = output_paths(out)
+    rig = d435_rig(width, height)
+    scene = spec.build(np.random.default_rng([seed, 0]), count, rig)
+    rays = (Rays.of(rig.color), Rays.of(rig.depth))
+
+    recording.parent.mkdir(parents=True, exist_ok=True)
+    truth = TruthWriter(truth_path)
+    last: tuple[Pose, _Geometry] | None = None
+    try:
+        with RealSenseWriter(recording, rig.color, rig.depth, rig.depth_to_color, DEPTH_SCALE_M, FPS) as writer:
+            for i, pose in enumerate(scene.poses):
+                if last is None or not pose.same_as(last[0]):
+                    last = (pose, _render_geometry(scene, pose, rig, rays, model))
+                geometry = last[1]
+                rng = np.random.default_rng([seed, 1, i])
+                colour = _sensor_image(geometry.colour, rng)
+                depth = dm.measure(model, geometry.depth, rig.depth.fx, DEPTH_SCALE_M, rng)
+                writer.write(colour, depth, i / FPS)
+                truth.write([{**row, "frame": i} for row in geometry.truth])
+                if progress is not None:
+                    progress(i + 1, count)
+    finally:
+        truth.close()
+    _write_scene(scene_path, scenario, seed, count, rig, model, scene)
+    return GenerateResult(recording, truth_path, scene_path, count, len(truth.fruit_ids))
+
+
+def _write_scene(path: Path, scenario: str, seed: int, frames: int, rig: Rig, model: dm.DepthModel, scene: Scene) -> None:
+    per_frame = []
+    for i, pose in enumerate(scene.poses):
+        entry: dict[str, object] = {"frame": i, "timestamp_s": i / FPS, "color_camera_pose": pose.to_dict()}
+        if scene.frame_info:
+            entry.update(scene.frame_info[i])
+        per_frame.append(entry)
+    doc = {
+        "generator": f"fieldsize.synth v{GENERATOR_VERSION}",
+        "scenario": scenario,
+        "description": SCENARIOS[scenario].description,
+        "seed": seed,
+        "frames": frames,
+        "fps": FPS,
+        "depth_scale_m": DEPTH_SCALE_M,
+        **rig.to_dict(),
+        "depth_model": model.to_dict(),
+        "lighting": scene.lighting.to_dict(),
+        "colour_motion_blur_px": scene.motion_blur_px,
+        "world": "mm; x right, y down, z away from the first camera pose; poses map colour-camera points to world",
+        "scene": scene.info,
+        "fruit": [
+            {"fruit_id": f.fruit_id, "class_name": f.class_name, "ripeness": f.ripeness,
+             "center_world_mm": f.center.tolist(), "height_mm": f.height_mm, "width_mm": f.width_mm}
+            for f in scene.fruit
+        ],
+        "per_frame": per_frame,
+    }
+    path.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")

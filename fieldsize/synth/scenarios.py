@@ -1,0 +1,293 @@
+"""The four scenes: a controlled lab, a plant in the field, a camera driven along a row, a calibration wall.
+
+Each builder takes a random generator, the frame count and the rig and returns a `Scene`: static world
+objects (mm; x right, y down, z away from the camera at the start) and the colour camera's pose per frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fieldsize.synth import plants
+from fieldsize.synth.objects import Backdrop, Fruit, SceneObject
+from fieldsize.synth.rig import Pose, Rig
+from fieldsize.synth.shading import Lighting
+from fieldsize.synth.texture import foliage, plain_board, speckle_target
+
+FPS = 30
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    objects: list[SceneObject]
+    poses: list[Pose]
+    lighting: Lighting
+    exposure: float = 1.0
+    motion_blur_px: float = 0.0  # horizontal smear of the colour image (the colour camera's exposure)
+    frame_info: list[dict[str, Any]] = field(default_factory=list)  # per-frame extras for the scene JSON
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def fruit(self) -> list[Fruit]:
+        return [o for o in self.objects if isinstance(o, Fruit)]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    description: str
+    default_frames: int
+    build: Callable[[np.random.Generator, int, Rig], Scene]
+
+
+def _light(x: float, y: float, z: float, ambient: float, diffuse: float,
+           colour: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> Lighting:
+    d = np.array([x, y, z])
+    return Lighting(d / np.linalg.norm(d), ambient, diffuse, colour)
+
+
+def _backdrop(z_mm: float, texture: Any, x_mm: float = 0.0) -> Backdrop:
+    return Backdrop(np.array([x_mm, 0.0, z_mm]), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), texture)
+
+
+def _pixel_point(rig: Rig, u: float, v: float, z: float) -> np.ndarray:
+    c = rig.color
+    return np.array([(u - c.cx) / c.fx * z, (v - c.cy) / c.fy * z, z])
+
+
+def _view_box(rig: Rig, fruit: Fruit) -> tuple[float, float, float, float]:
+    box = fruit.in_camera(np.eye(3), np.zeros(3)).image_box(rig.color)
+    assert box is not None  # placements keep fruit well in front of the camera
+    return box
+
+
+def build_lab(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
+    """Seven tomatoes in front of a plain board, none touching another in the image; static camera."""
+    w, h = rig.color.width, rig.color.height
+    wall_z = rng.uniform(1300.0, 1600.0)
+    objects: list[SceneObject] = [_backdrop(wall_z, plain_board(rng, (4000.0, 3200.0)))]
+    fruit: list[Fruit] = []
+    boxes: list[tuple[float, float, float, float]] = []
+    gap = 0.02 * w
+    for _ in range(2000):
+        if len(fruit) == 7:
+            break
+        z = rng.uniform(300.0, 800.0)
+        stage = plants.choose_stage(rng, {"ripe": 0.5, "half_ripe": 0.35, "breaker": 0.15})
+        candidate = plants.make_tomato(rng, len(fruit) + 1, _pixel_point(rig, rng.uniform(0, w), rng.uniform(0, h), z), stage)
+        x1, y1, x2, y2 = _view_box(rig, candidate)
+        y1 -= 25.0 * rig.color.fy / z  # room for the stalk
+        if x1 < gap or y1 < gap or x2 > w - 1 - gap or y2 > h - 1 - gap:
+            continue
+        if any(x1 < b[2] + gap and b[0] < x2 + gap and y1 < b[3] + gap and b[1] < y2 + gap for b in boxes):
+            continue
+        fruit.append(candidate)
+        boxes.append((x1, y1, x2, y2))
+    objects += fruit
+    objects += [plants.pedicel(rng, f) for f in fruit]
+    return Scene(objects, [Pose.identity()] * frames, _light(-0.35, -0.55, -0.75, 0.35, 0.75), exposure=1.05,
+                 info={"wall_z_mm": wall_z})
+
+
+def build_field(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
+    """A tomato plant: fruit among stems and leaves, some fruit partly behind a leaf; static camera."""
+    w, h = rig.color.width, rig.color.height
+    back_z = rng.uniform(1300.0, 1700.0)
+    objects: list[SceneObject] = [_backdrop(back_z, foliage(rng, (4200.0, 3400.0)))]
+    weights = {"green": 0.3, "breaker": 0.2, "half_ripe": 0.2, "ripe": 0.3}
+    fruit: list[Fruit] = []
+    wanted = int(rng.integers(8, 13))
+    for _ in range(3000):
+        if len(fruit) == wanted:
+            break
+        z = rng.uniform(300.0, 900.0)
+        candidate = plants.make_tomato(
+            rng, len(fruit) + 1, _pixel_point(rig, rng.uniform(0.06 * w, 0.94 * w), rng.uniform(0.08 * h, 0.92 * h), z),
+            plants.choose_stage(rng, weights))
+        if not plants.clear_of_fruit(candidate.center, max(candidate.radii), fruit, gap_mm=8.0):
+            continue
+        bx = _view_box(rig, candidate)
+        r_px = (bx[2] - bx[0]) / 2
+        crowded = any(
+            np.hypot((bx[0] + bx[2] - b[0] - b[2]) / 2, (bx[1] + bx[3] - b[1] - b[3]) / 2) < 0.7 * (r_px + (b[2] - b[0]) / 2)
+            for b in (_view_box(rig, f) for f in fruit))
+        if crowded:
+            continue
+        fruit.append(candidate)
+    objects += fruit
+    objects += [plants.pedicel(rng, f) for f in fruit]
+    # Main stems, behind the fruit they pass, spanning the image height.
+    for _ in range(int(rng.integers(1, 4))):
+        z = rng.uniform(650.0, 1150.0)
+        x = (rng.uniform(0.1, 0.9) * w - rig.color.cx) / rig.color.fx * z
+        span = 0.75 * z
+        top = np.array([x + rng.normal(0, 30), -span, z + rng.normal(0, 30)])
+        bottom = np.array([x + rng.normal(0, 30), span, z + rng.normal(0, 30)])
+        radius = rng.uniform(5.0, 8.0)
+        if all(plants.segment_distance(f.center, top, bottom) > max(f.radii) + radius + 5 for f in fruit):
+            objects.append(plants.make_stem(rng, top, bottom, radius))
+    # A leaf in front of about half the fruit, sized and offset to hide 10-60 % of it.
+    for f in fruit:
+        if rng.random() > 0.55:
+            continue
+        objects.append(_occluding_leaf(rng, rig, f, rng.uniform(0.1, 0.6)))
+    # Clutter: leaves that touch no fruit and hide none (behind them, or beside them in the image).
+    boxes = [(_view_box(rig, f), f) for f in fruit]
+    placed = 0
+    for _ in range(600):
+        if placed == int(rng.integers(28, 40)):
+            break
+        z = rng.uniform(350.0, 1250.0)
+        leaf = plants.make_leaf(rng, _pixel_point(rig, rng.uniform(-0.1 * w, 1.1 * w), rng.uniform(-0.1 * h, 1.1 * h), z))
+        if not plants.clear_of_fruit(leaf.center, leaf.half_length, fruit):
+            continue
+        lb = leaf.in_camera(np.eye(3), np.zeros(3)).image_box(rig.color)
+        if lb is None:
+            continue
+        hides = any(
+            lb[0] < b[2] and b[0] < lb[2] and lb[1] < b[3] and b[1] < lb[3] and leaf.center[2] - leaf.half_length < f.center[2]
+            for b, f in boxes)
+        if hides:
+            continue
+        objects.append(leaf)
+        placed += 1
+    return Scene(objects, [Pose.identity()] * frames, _light(0.3, -0.7, -0.6, 0.4, 0.7, (1.0, 1.0, 0.95)), exposure=1.0,
+                 info={"backdrop_z_mm": back_z})
+
+
+def _occluding_leaf(rng: np.random.Generator, rig: Rig, fruit: Fruit, fraction: float) -> SceneObject:
+    """A leaf between the camera and `fruit`, shifted sideways so that it covers about `fraction` of it."""
+    max_tilt = 20.0
+    half_length = rng.uniform(max(35.0, 0.8 * max(fruit.radii)), 75.0)
+    half_width = half_length * 0.5
+    gap = rng.uniform(20.0, 70.0) + math.sin(math.radians(max_tilt)) * half_length
+    z = max(fruit.center[2] - fruit.radii[0] - gap, 150.0)
+    f = rig.color.fx
+    fruit_r = f * fruit.radii[0] / fruit.center[2]
+    cover_r = f * math.sqrt(half_length * half_width) / z
+    distance = plants.offset_for_coverage(fruit_r, cover_r, fraction)
+    angle = rng.uniform(0, 2 * np.pi)
+    u = f * fruit.center[0] / fruit.center[2] + rig.color.cx + distance * math.cos(angle)
+    v = rig.color.fy * fruit.center[1] / fruit.center[2] + rig.color.cy + distance * math.sin(angle)
+    return plants.make_leaf(rng, _pixel_point(rig, u, v, z), max_tilt_deg=max_tilt, half_length=half_length)
+
+
+def build_row(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
+    """A camera driven along a greenhouse row: plants every ~0.5 m with trusses of fruit, leaves, a far row."""
+    speed = rng.uniform(300.0, 500.0)  # mm/s
+    step = speed / FPS
+    length = step * (frames - 1)
+    row_z = rng.uniform(620.0, 740.0)
+    margin = 0.5 * rig.color.width / rig.color.fx * (row_z + 300.0) + 150.0
+    back_z = row_z + rng.uniform(600.0, 900.0)
+    half_depth_view = 0.5 * rig.depth.width / rig.depth.fx * back_z
+    texture = foliage(rng, (length + 2 * half_depth_view + 800.0, back_z * rig.depth.height / rig.depth.fy + 800.0))
+    objects: list[SceneObject] = [_backdrop(back_z, texture, x_mm=length / 2)]
+    weights = {"green": 0.35, "breaker": 0.15, "half_ripe": 0.2, "ripe": 0.3}
+    fruit: list[Fruit] = []
+    stems: list[SceneObject] = []
+    plant_x: list[float] = []
+    x = -margin + rng.uniform(0.0, 200.0)
+    while x < length + margin:
+        plant_x.append(x)
+        x += rng.uniform(400.0, 560.0)
+    for px in plant_x:
+        stem_top = np.array([px + rng.normal(0, 20), -800.0, row_z + rng.normal(0, 25)])
+        stem_bottom = np.array([px + rng.normal(0, 20), 800.0, row_z + rng.normal(0, 25)])
+        stems.append(plants.make_stem(rng, stem_top, stem_bottom, rng.uniform(6.0, 9.0)))
+        for _ in range(1 + int(rng.random() < 0.45)):
+            y = rng.uniform(-180.0, 220.0)
+            s = (y + 800.0) / 1600.0
+            start = stem_top + s * (stem_bottom - stem_top)
+            end = start + np.array([rng.uniform(-160, 160), rng.uniform(10, 40), -rng.uniform(60, 150)])
+            stems.append(plants.make_stem(rng, start, end, rng.uniform(2.5, 3.5)))
+            for _ in range(int(rng.integers(2, 5))):
+                attach = start + rng.uniform(0.35, 1.0) * (end - start)
+                height = rng.uniform(*plants.TOMATO_HEIGHT_MM)
+                hanging = np.array([rng.normal(0, 18), height / 2 + rng.uniform(18, 38), rng.normal(0, 18)])
+                candidate = plants.make_tomato(rng, len(fruit) + 1, attach + hanging,
+                                               plants.choose_stage(rng, weights), height_mm=height)
+                near_stem = plants.segment_distance(candidate.center, stem_top, stem_bottom) < max(candidate.radii) + 14
+                if near_stem or not plants.clear_of_fruit(candidate.center, max(candidate.radii), fruit, gap_mm=3.0):
+                    continue
+                fruit.append(candidate)
+                stems.append(plants.pedicel(rng, candidate, attach))
+    leaves: list[SceneObject] = []
+    for px in plant_x:
+        for _ in range(int(rng.integers(8, 13))):
+            for _ in range(30):
+                centre = np.array([px + rng.uniform(-300, 300), rng.uniform(-450, 450), row_z + rng.uniform(-230, 130)])
+                leaf = plants.make_leaf(rng, centre)
+                if plants.clear_of_fruit(leaf.center, leaf.half_length, fruit):
+                    leaves.append(leaf)
+                    break
+    objects += fruit + stems + leaves
+    poses = []
+    phase = rng.uniform(0, 2 * np.pi, 3)
+    for i in range(frames):
+        yaw = math.radians(0.4) * math.sin(2 * np.pi * i / 97 + phase[0])
+        pitch = math.radians(0.3) * math.sin(2 * np.pi * i / 61 + phase[1])
+        position = np.array([i * step, 4.0 * math.sin(2 * np.pi * i / 45 + phase[2]), 0.0])
+        poses.append(Pose(_rotation_y(yaw) @ _rotation_x(pitch), position))
+    exposure_s = 0.004
+    blur = speed * exposure_s * rig.color.fx / row_z
+    return Scene(objects, poses, _light(-0.2, -0.8, -0.5, 0.45, 0.6, (1.0, 0.98, 0.92)), exposure=1.0,
+                 motion_blur_px=blur,
+                 info={"speed_mm_s": speed, "row_z_mm": row_z, "backdrop_z_mm": back_z, "plants": len(plant_x),
+                       "colour_exposure_s": exposure_s})
+
+
+def _rotation_y(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rotation_x(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+WALL_DISTANCES_MM = (400.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0, 2000.0)
+WALL_TILTS_DEG = (0.0, 15.0, 30.0)
+
+
+def build_wall(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
+    """A speckle target filling the view at each distance (on the optical axis) and tilt about the vertical.
+
+    Poses run tilt by tilt, each through all distances; with fewer frames than poses the first ones are used,
+    with more each pose is held for several frames (new noise each frame).
+    """
+    target = Backdrop(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
+                      speckle_target(rng, (2400.0, 2400.0)))
+    settings = [(d, t) for t in WALL_TILTS_DEG for d in WALL_DISTANCES_MM]
+    poses, info = [], []
+    for i in range(frames):
+        k = i if frames <= len(settings) else i * len(settings) // frames
+        distance, tilt = settings[k]
+        theta = math.radians(tilt)
+        camera_to_world = _rotation_y(theta).T  # the plane normal seen from the camera is (sin t, 0, cos t)
+        centre = np.array([173.0 * k, 61.0 * k, -distance * math.cos(theta)])
+        pose = Pose(camera_to_world, centre)
+        r, t = pose.world_to_camera()
+        normal = r @ target.normal_vector
+        plane_distance = float(normal @ (r @ target.point + t))
+        poses.append(pose)
+        info.append({"plane": {"normal": normal.tolist(), "distance_mm": plane_distance,
+                               "z_on_axis_mm": plane_distance / normal[2], "tilt_deg": tilt}})
+    return Scene([target], poses, _light(0.0, -0.3, -1.0, 0.4, 0.6), exposure=1.0, frame_info=info)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "lab": Scenario("static camera, 7 tomatoes 300-800 mm away on a plain board, no occlusion (seed 000's lab test)",
+                    30, build_lab),
+    "field": Scenario("static camera, a tomato plant: fruit 300-900 mm among leaves and stems, foliage behind",
+                      30, build_field),
+    "row": Scenario("camera driven along a greenhouse row at 0.3-0.5 m/s, plants 0.6-0.75 m away, fruit "
+                    "entering and leaving the view", 300, build_row),
+    "wall": Scenario("a speckle target at 400-2000 mm and 0-30 deg tilt for depth checks; no fruit",
+                     2 * len(WALL_DISTANCES_MM) * len(WALL_TILTS_DEG), build_wall),
+}

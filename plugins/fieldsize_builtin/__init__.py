@@ -1,0 +1,1 @@
+"""The plugins that ship with fieldsize. Registered only through entry points (see pyproject.toml)."""

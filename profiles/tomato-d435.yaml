@@ -1,0 +1,24 @@
+# The default profile: ripe and half-ripe tomatoes seen by a RealSense D435 at 0.3-1 m (seed 000's setup).
+name: tomato-d435
+description: Tomatoes (red to orange) with a RealSense D435 at 0.3-1 m; seed 000's k-means planar depth and depth-contour size.
+detector:
+  name: color
+  options:
+    class_name: tomato
+    ranges:
+      - {hue_deg: [330, 40], saturation: [0.4, 1.0], value: [0.15, 1.0]}
+    open_px: 3
+    close_px: 7
+    min_area_px: 150
+sampler:
+  name: kmeans-planar
+  options:
+    k: 5
+    gradient_a: 0.01
+    front_glass_offset_mm: 4.2
+sizer:
+  name: depth-contour
+recording:
+  rerun: true
+  jpeg_quality: 85
+  depth: true
