@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import sqlite3
+import threading
 from pathlib import Path
 
 import cv2
@@ -42,43 +43,56 @@ def plane_with_box(far: int, near: int, rows: slice, cols: slice) -> np.ndarray:
 
 def write_recording(path: Path, n: int, color_intr=COLOR, depth_intr=DEPTH, ext=None, depth_scale=0.001,
                     depth=None) -> Path:
+    """n frames; depth is `depth` in every frame, or by default a wall at 1000 + 10 i mm in frame i."""
     ext = ext if ext is not None else Extrinsics(np.eye(3), [BASELINE_M, 0.0, 0.0])
-    depth = depth if depth is not None else np.full((depth_intr.height, depth_intr.width), 1000, np.uint16)
     with RealSenseWriter(path, color_intr, depth_intr, ext, depth_scale=depth_scale) as writer:
         for i in range(n):
-            writer.write(frame_color(i), depth)
+            plane = np.full((depth_intr.height, depth_intr.width), 1000 + 10 * i, np.uint16)
+            writer.write(frame_color(i), depth if depth is not None else plane)
     return path
 
 
-def write_single_stream_recording(path: Path, stream: str) -> Path:
-    """A .db3 with only a colour or only a depth stream, through the SDK's software device and recorder."""
+def write_sdk_recording(path: Path, streams: dict[str, tuple[str, np.ndarray]], n: int = 3) -> Path:
+    """A .db3 with the given streams ({'depth' or 'color': (format name, pixels)}), written by the SDK's recorder.
+
+    Unlike RealSenseWriter (always rgb8 colour plus z16 depth), this writes any stream set and colour format.
+    """
     import pyrealsense2 as rs
 
-    is_depth = stream == "depth"
     dev = rs.software_device()
-    sensor = dev.add_sensor("Stereo Module" if is_depth else "RGB Camera")
-    vs = rs.video_stream()
-    vs.type = rs.stream.depth if is_depth else rs.stream.color
-    vs.index, vs.uid, vs.width, vs.height, vs.fps = 0, 0, W, H, 30
-    vs.bpp, vs.fmt = (2, rs.format.z16) if is_depth else (3, rs.format.rgb8)
-    intr = rs.intrinsics()
-    intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy = W, H, 600.0, 600.0, 320.0, 240.0
-    vs.intrinsics = intr
-    profile = sensor.add_video_stream(vs).as_video_stream_profile()
-    if is_depth:
-        sensor.add_read_only_option(rs.option.depth_units, 0.001)
+    sensors, profiles = {}, {}
+    for uid, (kind, (fmt, pixels)) in enumerate(streams.items()):
+        sensor = dev.add_sensor("Stereo Module" if kind == "depth" else "RGB Camera")
+        vs = rs.video_stream()
+        vs.type, vs.index, vs.uid = (rs.stream.depth if kind == "depth" else rs.stream.color), 0, uid
+        vs.width, vs.height, vs.fps = W, H, 30
+        vs.bpp, vs.fmt = pixels.nbytes // (W * H), getattr(rs.format, fmt)
+        intr = rs.intrinsics()
+        intr.width, intr.height, intr.fx, intr.fy, intr.ppx, intr.ppy = W, H, 600.0, 600.0, 320.0, 240.0
+        vs.intrinsics = intr
+        profiles[kind] = sensor.add_video_stream(vs).as_video_stream_profile()
+        if kind == "depth":
+            sensor.add_read_only_option(rs.option.depth_units, 0.001)
+        sensors[kind] = sensor
+    if len(profiles) == 2:
+        identity = rs.extrinsics()
+        identity.rotation, identity.translation = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], [0.0, 0.0, 0.0]
+        profiles["depth"].register_extrinsics_to(profiles["color"], identity)
     recorder = rs.recorder(str(path), dev)
-    sensor.open(profile)
     syncer = rs.syncer()
-    sensor.start(syncer)
-    pixels = np.zeros((H, W), np.uint16) if is_depth else np.zeros((H, W, 3), np.uint8)
-    for i in range(3):
-        f = rs.software_video_frame()
-        f.pixels, f.bpp, f.stride = pixels, vs.bpp, W * vs.bpp
-        f.timestamp, f.domain, f.frame_number, f.profile = i * 33.3, rs.timestamp_domain.hardware_clock, i, profile
-        sensor.on_video_frame(f)
-    sensor.stop()
-    sensor.close()
+    for kind, sensor in sensors.items():
+        sensor.open(profiles[kind])
+        sensor.start(syncer)
+    for i in range(n):
+        for kind, (fmt, pixels) in streams.items():
+            f = rs.software_video_frame()
+            f.pixels, f.bpp, f.stride = pixels, pixels.nbytes // (W * H), pixels.nbytes // H
+            f.timestamp, f.domain, f.frame_number = i * 1000 / 30, rs.timestamp_domain.hardware_clock, i
+            f.profile = profiles[kind]
+            sensors[kind].on_video_frame(f)
+    for sensor in sensors.values():
+        sensor.stop()
+        sensor.close()
     del recorder
     return path
 
@@ -112,6 +126,7 @@ def test_recording_yields_every_frame_in_order(recording):
     assert len(frames) == 12
     assert [f.index for f in frames] == list(range(12))
     assert [tuple(f.color[0, 0]) for f in frames] == [(i, 255 - i, 7) for i in range(12)]
+    assert [int(f.depth[240, 320]) for f in frames] == [1000 + 10 * i for i in range(12)]  # each with its own depth
     np.testing.assert_allclose([f.timestamp_s for f in frames], np.arange(12) / 30.0, atol=1e-6)
     assert frames[5].color.dtype == np.uint8 and frames[5].color.shape == (H, W, 3)
     np.testing.assert_array_equal(frames[5].color[1:, :, 1], frame_color(5)[1:, :, 1])  # RGB order kept
@@ -131,7 +146,7 @@ def test_recording_info_describes_device_streams_and_cameras(recording):
     assert info["color_intrinsics"]["fx"] == pytest.approx(615.5) and info["color_intrinsics"]["cy"] == 239.5
     assert info["depth_intrinsics"]["cx"] == pytest.approx(321.25)
     assert info["depth_to_color"]["translation"] == pytest.approx([BASELINE_M, 0.0, 0.0])
-    assert info["depth_scale"] == 0.001 and info["duration_s"] >= 0
+    assert info["depth_scale"] == 0.001 and info["duration_s"] >= 0 and info["depth_aligned_by"] == "rs.align"
 
 
 def test_recording_intrinsics_extrinsic_and_depth_units_come_from_the_file(tmp_path):
@@ -255,7 +270,8 @@ def test_a_recording_with_a_damaged_frame_yields_the_frames_before_it_then_fails
 @pytest.mark.parametrize("stream", ["depth", "color"])
 def test_a_recording_without_depth_or_colour(tmp_path, stream):
     only = "color" if stream == "depth" else "depth"
-    path = write_single_stream_recording(tmp_path / f"{only}_only.db3", only)
+    pixels = {"depth": ("z16", np.zeros((H, W), np.uint16)), "color": ("rgb8", np.zeros((H, W, 3), np.uint8))}
+    path = write_sdk_recording(tmp_path / f"{only}_only.db3", {only: pixels[only]})
     with pytest.raises(SourceError, match=f"no {stream} stream") as err:
         read_all(RecordingSource(path))
     assert str(path) in str(err.value)
@@ -265,7 +281,57 @@ def test_recording_read_without_a_with_block_opens_and_closes_itself(recording):
     assert len(list(RecordingSource(recording))) == 12
 
 
+def test_a_recording_written_faster_than_real_time_loses_no_frame(tmp_path):
+    # Synthetic files span a few milliseconds: a real-time start (pipeline.start) plays them through before
+    # it can be paused, and lost the first frames or all of them in about half the reads here.
+    path = write_recording(tmp_path / "short.db3", 2)
+    for _ in range(8):
+        frames = read_all(RecordingSource(path))
+        assert [(f.index, int(f.depth[240, 320])) for f in frames] == [(0, 1000), (1, 1010)]
+
+
+def test_stopping_a_playback_midway_returns_at_once(recording):
+    # A non-real-time playback waits for its frames to be taken; closing it early must not wait forever.
+    def read_three_then_stop(results: list) -> None:
+        frames = RecordingSource(recording).frames()
+        results.extend(next(frames).index for _ in range(3))
+        frames.close()
+        with RecordingSource(recording) as source:
+            for frame in source.frames():
+                if frame.index == 5:
+                    break
+        results.append("closed")
+
+    results: list = []
+    worker = threading.Thread(target=read_three_then_stop, args=(results,), daemon=True)
+    worker.start()
+    worker.join(timeout=30)
+    assert not worker.is_alive(), "closing a playback midway hung"
+    assert results == [0, 1, 2, "closed"]
+
+
 # --- colour formats ------------------------------------------------------------------------------------
+
+
+def test_a_bgr8_recording_plays_back_as_rgb(tmp_path):
+    rgb = frame_color(3)
+    depth = np.full((H, W), 700, np.uint16)
+    streams = {"depth": ("z16", depth), "color": ("bgr8", rgb[..., ::-1].copy())}
+    path = write_sdk_recording(tmp_path / "bgr.db3", streams)
+    source = RecordingSource(path)
+    frames = read_all(source)
+    assert len(frames) == 3 and {s["format"] for s in source.info["streams"]} == {"z16", "bgr8"}
+    np.testing.assert_array_equal(frames[2].color, rgb)
+    # One camera model and an identity extrinsic: depth is already aligned and is passed on untouched
+    # (rs.align would leave about 7 % of rows and columns empty at this one-to-one scale).
+    assert (frames[2].depth == 700).all() and source.info["depth_aligned_by"] == "none (already aligned)"
+
+
+def test_a_recording_with_an_unsupported_colour_format_fails_when_opened(tmp_path):
+    streams = {"depth": ("z16", np.zeros((H, W), np.uint16)), "color": ("raw16", np.zeros((H, W), np.uint16))}
+    path = write_sdk_recording(tmp_path / "raw.db3", streams)
+    with pytest.raises(SourceError, match="colour stream format 'raw16' is not supported"):
+        RecordingSource(path).open()
 
 
 def test_color_formats_become_rgb():
@@ -382,14 +448,15 @@ def expected_registration(depth_intr, color_intr, ext) -> np.ndarray:
         return s, ud, vd
 
     def in_box(ud, vd):
-        return (ud >= BOX_COLS[0] - 0.5) & (ud < BOX_COLS[1] - 0.5) & (vd >= BOX_ROWS[0] - 0.5) & (vd < BOX_ROWS[1] - 0.5)
+        inside_u = (ud >= BOX_COLS[0] - 0.5) & (ud < BOX_COLS[1] - 0.5)
+        return inside_u & (vd >= BOX_ROWS[0] - 0.5) & (vd < BOX_ROWS[1] - 0.5)
 
     def in_view(ud, vd):
         return (ud >= -0.5) & (ud < depth_intr.width - 0.5) & (vd >= -0.5) & (vd < depth_intr.height - 0.5)
 
-    s_box, ub, vb = hit(BOX_MM)
-    s_wall, uw, vw = hit(PLANE_MM)
-    z_box, z_wall = s_box * 1.0, s_wall * 1.0  # colour rays have unit z, so the ray parameter is z in colour
+    # Colour rays have unit z, so the ray parameter at a hit is the z the colour camera sees there.
+    z_box, ub, vb = hit(BOX_MM)
+    z_wall, uw, vw = hit(PLANE_MM)
     out = np.where(in_view(uw, vw), np.round(z_wall), 0)
     out = np.where(in_box(uw, vw), 0, out)  # wall behind the box: hidden from the depth camera
     out = np.where(in_box(ub, vb), np.round(z_box), out)
@@ -533,7 +600,8 @@ def test_real_kinect_v1_frame_through_the_folder_source(shared_data, tmp_path):
         os.symlink(tum / name, folder / name)
     k = json.loads((tum / "camera_primesense.json").read_text())
     m = np.array(k["intrinsic_matrix"]).reshape(3, 3).T  # stored column-major
-    intr = {"width": k["width"], "height": k["height"], "fx": m[0, 0], "fy": m[1, 1], "cx": m[0, 2], "cy": m[1, 2]}
+    intr = {"width": k["width"], "height": k["height"],
+            "fx": float(m[0, 0]), "fy": float(m[1, 1]), "cx": float(m[0, 2]), "cy": float(m[1, 2])}
     (folder / "camera.yaml").write_text(yaml.safe_dump(
         {"color": intr, "depth_scale": 1 / 5000, "depth_registered": True}))
     source = FolderSource(folder)
@@ -575,7 +643,8 @@ def test_malformed_camera_yaml(tmp_path):
     with pytest.raises(SourceError) as err:
         FolderSource(folder)
     message = str(err.value)
-    assert "color.fx: Field required" in message and "depth_scale" in message and "colour_gain: unknown option" in message
+    assert "color.fx: Field required" in message and "depth_scale" in message
+    assert "colour_gain: unknown option" in message
 
 
 def test_camera_yaml_rotation_must_be_a_rotation(tmp_path):

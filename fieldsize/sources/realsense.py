@@ -13,7 +13,7 @@ import struct
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from datetime import timedelta
+from functools import cached_property
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -26,7 +26,9 @@ from fieldsize.sources.base import Source
 from fieldsize.types import CameraIntrinsics, Extrinsics, Frame
 
 RECORDING_SUFFIXES = (".db3", ".bag")
-_POLL_MS = 100  # how long one wait for a played-back frame lasts before the playback status is checked
+COLOR_FORMATS = ("rgb8", "bgr8", "rgba8", "bgra8", "yuyv", "uyvy", "y8", "mjpeg")
+_POLL_MS = 20  # how long one wait for a played-back frame lasts before the playback status is checked
+_DRAIN_MS = 100  # the last wait, once the file is read to its end
 _STALL_S = 10.0  # a playback that neither delivers nor stops for this long is reported as stalled
 _LIVE_TIMEOUT_MS = 5000
 
@@ -45,7 +47,7 @@ def _float32_clean(value: float) -> float:
 
 
 def color_to_rgb(buffer: np.ndarray, fmt: str, width: int, height: int) -> np.ndarray:
-    """A colour frame's pixels in stream format `fmt` (rgb8, bgr8, rgba8, bgra8, yuyv, uyvy, y8, mjpeg) -> RGB uint8 copy."""
+    """A colour frame's pixels in stream format `fmt` (one of COLOR_FORMATS) -> an RGB uint8 copy (h, w, 3)."""
     data = np.asarray(buffer)
     if fmt == "rgb8":
         return data.reshape(height, width, 3).copy()
@@ -65,9 +67,7 @@ def color_to_rgb(buffer: np.ndarray, fmt: str, width: int, height: int) -> np.nd
         if bgr is None or bgr.shape[:2] != (height, width):
             raise SourceError(f"a colour frame's MJPEG data could not be decoded as {width}x{height}")
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-    raise SourceError(
-        f"colour stream format '{fmt}' is not supported (supported: rgb8, bgr8, rgba8, bgra8, yuyv, uyvy, y8, mjpeg)"
-    )
+    raise SourceError(f"colour stream format '{fmt}' is not supported (supported: {', '.join(COLOR_FORMATS)})")
 
 
 def _intrinsics(rs_intr: Any) -> CameraIntrinsics:
@@ -82,9 +82,9 @@ def _intrinsics(rs_intr: Any) -> CameraIntrinsics:
     )
 
 
-def _describe_streams(profile: Any) -> list[dict[str, Any]]:
+def _describe_streams(profiles: list[Any]) -> list[dict[str, Any]]:
     streams = []
-    for s in profile.get_streams():
+    for s in profiles:
         entry: dict[str, Any] = {"stream": s.stream_type().name, "format": s.format().name, "fps": int(s.fps())}
         if s.is_video_stream_profile():
             v = s.as_video_stream_profile()
@@ -94,34 +94,48 @@ def _describe_streams(profile: Any) -> list[dict[str, Any]]:
 
 
 def _streams_text(streams: list[dict[str, Any]]) -> str:
-    return ", ".join(f"{s['stream']} {s.get('width', '?')}x{s.get('height', '?')} {s['format']}" for s in streams) or "none"
+    described = [f"{s['stream']} {s.get('width', '?')}x{s.get('height', '?')} {s['format']}" for s in streams]
+    return ", ".join(described) or "none"
+
+
+def _camera_numbers(intr: CameraIntrinsics) -> tuple[float, ...]:
+    return (intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy, *intr.coeffs)
 
 
 @dataclass(frozen=True)
 class StreamModel:
-    """What every frame of one pipeline shares: camera models, the depth-to-colour extrinsic, depth units."""
+    """What every frame of one stream pair shares: camera models, the depth-to-colour extrinsic, depth units."""
 
     color: CameraIntrinsics
     depth: CameraIntrinsics
     depth_to_color: Extrinsics
     depth_scale: float
+    depth_fps: int
     color_distortion_model: str
     depth_distortion_model: str
 
     @classmethod
-    def from_profile(cls, rs: Any, profile: Any) -> StreamModel:
-        streams = _describe_streams(profile)
-        kinds = {s["stream"] for s in streams}
-        for needed in ("depth", "color"):
-            if needed not in kinds:
-                raise SourceError(f"no {needed} stream (streams found: {_streams_text(streams)})")
-        color_profile = profile.get_stream(rs.stream.color).as_video_stream_profile()
-        depth_profile = profile.get_stream(rs.stream.depth).as_video_stream_profile()
+    def from_streams(cls, rs: Any, device: Any, profiles: list[Any]) -> StreamModel:
+        """From a device and its enabled stream profiles (a pipeline's, or a played-back file's)."""
+        by_kind = {p.stream_type(): p for p in reversed(profiles)}  # the first of each kind
+        for needed in (rs.stream.depth, rs.stream.color):
+            if needed not in by_kind:
+                found = _streams_text(_describe_streams(profiles))
+                raise SourceError(f"no {needed.name} stream (streams found: {found})")
+        color_profile = by_kind[rs.stream.color].as_video_stream_profile()
+        depth_profile = by_kind[rs.stream.depth].as_video_stream_profile()
+        if color_profile.format().name not in COLOR_FORMATS:
+            raise SourceError(
+                f"colour stream format '{color_profile.format().name}' is not supported "
+                f"(supported: {', '.join(COLOR_FORMATS)})"
+            )
+        if depth_profile.format() != rs.format.z16:
+            raise SourceError(f"depth stream format '{depth_profile.format().name}' is not supported (needs z16)")
         ci, di = color_profile.get_intrinsics(), depth_profile.get_intrinsics()
         ext = depth_profile.get_extrinsics_to(color_profile)
         rotation = np.array(ext.rotation, dtype=np.float64).reshape(3, 3).T  # librealsense stores column-major
         try:
-            depth_scale = profile.get_device().first_depth_sensor().get_depth_scale()
+            depth_scale = device.first_depth_sensor().get_depth_scale()
         except RuntimeError as exc:
             raise SourceError(f"the depth sensor reports no depth units: {exc}") from None
         return cls(
@@ -129,8 +143,21 @@ class StreamModel:
             depth=_intrinsics(di),
             depth_to_color=Extrinsics(rotation, np.array(ext.translation, dtype=np.float64)),
             depth_scale=_float32_clean(depth_scale),
+            depth_fps=int(depth_profile.fps()),
             color_distortion_model=ci.model.name,
             depth_distortion_model=di.model.name,
+        )
+
+    @cached_property
+    def depth_is_aligned(self) -> bool:
+        """Depth already in the colour camera (one imager, e.g. a D405 at equal resolutions)?
+
+        rs.align is skipped then: at a one-to-one pixel scale its rounding leaves empty rows and columns.
+        """
+        return (
+            np.allclose(self.depth_to_color.rotation, np.eye(3), atol=1e-6)
+            and np.allclose(self.depth_to_color.translation, 0.0, atol=1e-6)
+            and np.allclose(_camera_numbers(self.depth), _camera_numbers(self.color))
         )
 
     def to_info(self) -> dict[str, Any]:
@@ -139,6 +166,7 @@ class StreamModel:
             "depth_intrinsics": {**self.depth.to_dict(), "model": self.depth_distortion_model},
             "depth_to_color": self.depth_to_color.to_dict(),
             "depth_scale": self.depth_scale,
+            "depth_aligned_by": "none (already aligned)" if self.depth_is_aligned else "rs.align",
         }
 
 
@@ -163,21 +191,20 @@ class FrameBuilder:
         self._source = source
         self.first_timestamp_ms: float | None = None
 
-    def build(self, frameset: Any, index: int) -> Frame | None:
-        """The frame, or None when the set lacks depth or colour (which a synced pipeline rarely gives)."""
+    def build(self, frameset: Any, index: int) -> Frame:
+        """The frame of a set that holds a colour and a depth frame; its time is the colour frame's."""
         t0 = time.perf_counter()
-        aligned = self._align.process(frameset)
+        aligned = frameset if self._model.depth_is_aligned else self._align.process(frameset)
         color, depth = aligned.get_color_frame(), aligned.get_depth_frame()
         t1 = time.perf_counter()
         if not color or not depth:
-            self._source._add_time("align", (t1 - t0) * 1000.0)
-            return None
+            raise SourceError(f"frame {index}: a frameset without {'colour' if not color else 'depth'}")
         m = self._model
         rgb = color_to_rgb(
             np.asanyarray(color.get_data()), color.get_profile().format().name, m.color.width, m.color.height
         )
         depth_units = np.asanyarray(depth.get_data()).reshape(m.color.height, m.color.width).copy()
-        timestamp_ms = float(frameset.get_timestamp())
+        timestamp_ms = float(color.get_timestamp())
         if self.first_timestamp_ms is None:
             self.first_timestamp_ms = timestamp_ms
         t2 = time.perf_counter()
@@ -242,11 +269,75 @@ def _playback_error(exc: RuntimeError, path: Path) -> SourceError:
     return SourceError(f"cannot play recording {path}: {text}")
 
 
+class FramesetPairer:
+    """Completes the syncer's output into framesets that hold both a colour and a depth frame.
+
+    The syncer passes a stream's frames on alone until it has seen every stream once, so a recording's
+    first depth and colour frames arrive as two single-frame sets. They are joined here (a processing
+    block allocating a composite frame, which is what `rs.align` takes) when their timestamps are within
+    half a depth frame period, so that every colour frame gets its depth.
+    """
+
+    def __init__(self, rs: Any, depth_fps: int) -> None:
+        self._tolerance_ms = 500.0 / max(depth_fps, 1)
+        self._last_depth: Any = None
+        self._pending_color: Any = None
+        self._other: Any = None
+        self._block = rs.processing_block(self._combine)
+        self._joined = rs.frame_queue(1, keep_frames=True)
+        self._block.start(self._joined)
+        self.unpaired_color = 0
+
+    def _combine(self, frame: Any, source: Any) -> None:
+        source.frame_ready(source.allocate_composite_frame([frame, self._other]))
+
+    def _join(self, color: Any, depth: Any) -> Any:
+        self._other = depth
+        self._block.invoke(color)
+        self._other = None
+        return self._joined.wait_for_frame(_LIVE_TIMEOUT_MS).as_frameset()
+
+    def _close_in_time(self, color: Any, depth: Any) -> bool:
+        return abs(color.get_timestamp() - depth.get_timestamp()) <= self._tolerance_ms
+
+    def push(self, frameset: Any) -> list[Any]:
+        """The complete framesets this one finishes, in order (none, one, or two)."""
+        color, depth = frameset.get_color_frame(), frameset.get_depth_frame()
+        out = []
+        if depth and self._pending_color is not None:
+            out.append(self._join(self._pending_color, depth))
+            self._pending_color = None
+        if depth:
+            self._last_depth = depth
+            if color:
+                out.append(frameset)
+        elif color:
+            if self._last_depth is not None and self._close_in_time(color, self._last_depth):
+                out.append(self._join(color, self._last_depth))
+            else:
+                if self._pending_color is not None:
+                    self.unpaired_color += 1
+                self._pending_color = color
+        return out
+
+    def finish(self) -> list[Any]:
+        """At the end of the file: a colour frame still waiting gets the last depth frame, if any."""
+        pending, self._pending_color = self._pending_color, None
+        if pending is None:
+            return []
+        if self._last_depth is None:
+            self.unpaired_color += 1
+            return []
+        return [self._join(pending, self._last_depth)]
+
+
 class RecordingSource(Source):
     """Plays a RealSense recording (.db3 or ROS1 .bag) as fast as it decodes, every frame, in order.
 
-    Playback runs in non-real-time mode, so the SDK waits for each frame to be taken instead of dropping
-    it. `info` is filled when the source is opened (`with` or the first `frames()`).
+    The file's device is loaded directly and put in non-real-time mode and paused before its sensors
+    start, so the SDK waits for each frame to be taken and none is played (and lost) before reading
+    begins. (`pipeline.start` on a file starts real-time playback at once: on short synthetic files
+    it loses the first frames, or all of them.) `info` is filled when the source is opened.
     """
 
     kind = "realsense-recording"
@@ -259,55 +350,73 @@ class RecordingSource(Source):
         if self.path.suffix.lower() not in RECORDING_SUFFIXES:
             raise SourceError(f"a RealSense recording must be .db3 or .bag, not '{self.path.suffix}': {self.path}")
         self.info["path"] = str(self.path)
-        self._pipeline: Any = None
+        self._sensors: list[Any] = []
+        self._playback: Any = None
+        self._syncer: Any = None
         self._builder: FrameBuilder | None = None
         self._expected_frames: int | None = None
 
+    @property
+    def is_open(self) -> bool:
+        return self._builder is not None
+
     def open(self) -> None:
-        if self._pipeline is not None:
+        if self.is_open:
             return
         self._expected_frames = _check_recording_file(self.path)
-        rs = _rs()
-        self._rs = rs
-        pipeline = rs.pipeline()
-        cfg = rs.config()
-        cfg.enable_device_from_file(str(self.path), repeat_playback=False)
+        rs = self._rs = _rs()
         try:
-            profile = pipeline.start(cfg)
-        except RuntimeError as exc:
-            raise _playback_error(exc, self.path) from None
-        try:
-            device = profile.get_device()
-            playback = device.as_playback()
-            # Start again from the first frame in non-real-time mode: nothing played so far is lost.
-            playback.pause()
+            device = rs.context().load_device(str(self.path))
+            playback = self._playback = device.as_playback()
             playback.set_real_time(False)
-            playback.seek(timedelta(0))
-            model = StreamModel.from_profile(rs, profile)
-            self.info.update(_device_info(rs, device))
-            self.info.update(
-                streams=_describe_streams(profile),
-                duration_s=playback.get_duration().total_seconds(),
-                recorded_color_frames=self._expected_frames,
-                **model.to_info(),
-            )
-            playback.resume()
+            playback.pause()
+            sensors = device.query_sensors()
+            profiles = [p for sensor in sensors for p in sensor.get_stream_profiles()]
+            model = StreamModel.from_streams(rs, device, profiles)
+            syncer = self._syncer = rs.syncer(2)
+            wanted = (rs.stream.depth, rs.stream.color)  # infrared and IMU streams are not decoded
+            for sensor in sensors:
+                played = [p for p in sensor.get_stream_profiles() if p.stream_type() in wanted]
+                if played:
+                    sensor.open(played)
+                    self._sensors.append(sensor)
+            for sensor in self._sensors:
+                sensor.start(syncer)
         except SourceError as exc:
-            pipeline.stop()
+            self.close()
             raise SourceError(f"{self.path}: {exc}") from None
         except RuntimeError as exc:
-            pipeline.stop()
+            self.close()
             raise _playback_error(exc, self.path) from None
-        self._pipeline, self._playback = pipeline, playback
+        self.info.update(_device_info(rs, device))
+        self.info.update(
+            streams=_describe_streams(profiles),
+            duration_s=playback.get_duration().total_seconds(),
+            recorded_color_frames=self._expected_frames,
+            **model.to_info(),
+        )
+        self._pairer = FramesetPairer(rs, model.depth_fps)
         self._builder = FrameBuilder(rs, model, self)
+        playback.resume()
 
     def close(self) -> None:
-        if self._pipeline is not None:
+        if self._sensors:
+            # A non-real-time playback waits until its frames are taken, so stopping it mid-file would
+            # wait forever: let it drop frames instead, and take those already queued.
             try:
-                self._pipeline.stop()
+                self._playback.set_real_time(True)
+                while self._syncer.poll_for_frames():
+                    pass
             except RuntimeError:
-                pass  # already stopped by the SDK at the end of the file
-            self._pipeline = None
+                pass  # the device is gone already; stopping below is all that is left
+        for sensor in self._sensors:
+            for step in (sensor.stop, sensor.close):
+                try:
+                    step()
+                except RuntimeError:
+                    pass  # not started, or already stopped by the SDK at the end of the file
+        self._sensors = []
+        self._builder = None
 
     def __enter__(self) -> RecordingSource:
         self.open()
@@ -319,7 +428,7 @@ class RecordingSource(Source):
         self.close()
 
     def frames(self) -> Iterator[Frame]:
-        opened_here = self._pipeline is None
+        opened_here = not self.is_open
         self.open()
         try:
             yield from self._play()
@@ -328,53 +437,53 @@ class RecordingSource(Source):
                 self.close()
 
     def _next_frameset(self) -> Any | None:
-        """The next frameset, or None at the end of the file."""
+        """The syncer's next frameset, or None at the end of the file."""
         rs = self._rs
         waited_since = time.perf_counter()
-        stopped_checks = 0
         while True:
-            try:
-                ok, frameset = self._pipeline.try_wait_for_frames(_POLL_MS)
-            except RuntimeError as exc:
-                raise SourceError(f"{exc}") from None
+            ok, frameset = self._syncer.try_wait_for_frames(_POLL_MS)
             if ok:
                 return frameset
             if self._playback.current_status() == rs.playback_status.stopped:
-                stopped_checks += 1
-                if stopped_checks > 1:  # one more wait drains a frame still in the syncer
-                    return None
-            elif time.perf_counter() - waited_since > _STALL_S:
+                # The reader has finished; a last frame may still be on its way through the syncer.
+                ok, frameset = self._syncer.try_wait_for_frames(_DRAIN_MS)
+                return frameset if ok else None
+            if time.perf_counter() - waited_since > _STALL_S:
                 raise SourceError(f"playback stalled: no frame for {_STALL_S:.0f} s")
+
+    def _complete_framesets(self) -> Iterator[Any]:
+        while True:
+            t0 = time.perf_counter()
+            frameset = self._next_frameset()
+            if frameset is None:
+                yield from self._pairer.finish()
+                return
+            self._add_time("decode", (time.perf_counter() - t0) * 1000.0)  # the end-of-file wait is not decoding
+            if frameset.get_color_frame():
+                self._color_frames += 1
+            yield from self._pairer.push(frameset)
 
     def _play(self) -> Iterator[Frame]:
         assert self._builder is not None
         index = 0
-        color_frames = 0
+        self._color_frames = 0
+        framesets = self._complete_framesets()
         while True:
-            t0 = time.perf_counter()
             try:
-                frameset = self._next_frameset()
-            except SourceError as exc:
-                raise SourceError(f"recording ended early after {index} frames: {self.path} ({exc})") from None
-            if frameset is None:
-                break
-            self._add_time("decode", (time.perf_counter() - t0) * 1000.0)  # the end-of-file wait is not decoding
-            if frameset.get_color_frame():
-                color_frames += 1
-            try:
+                frameset = next(framesets, None)
+                if frameset is None:
+                    break
                 frame = self._builder.build(frameset, index)
-            except RuntimeError as exc:
+            except (RuntimeError, SourceError) as exc:  # the SDK failed mid-file, or the playback stalled
                 raise SourceError(f"recording ended early after {index} frames: {self.path} ({exc})") from None
-            if frame is None:
-                self.info["incomplete_framesets"] = self.info.get("incomplete_framesets", 0) + 1
-                continue
             if index == 0:
                 self.info["first_timestamp_ms"] = self._builder.first_timestamp_ms
             index += 1
             self.info["frames_read"] = index
             yield frame
         self.info["frames_read"] = index
-        if self._expected_frames is not None and color_frames < self._expected_frames:
+        self.info["unpaired_color_frames"] = self._pairer.unpaired_color
+        if self._expected_frames is not None and self._color_frames < self._expected_frames:
             raise SourceError(
                 f"recording is truncated or corrupt: it ended after {index} frames but holds "
                 f"{self._expected_frames} colour frames: {self.path}"
@@ -434,12 +543,12 @@ class LiveSource(Source):
         pipeline, profile = _start_live(rs, _live_config(rs, self.serial, self.width, self.height, self.fps),
                                         self.width, self.height, self.fps)
         try:
-            model = StreamModel.from_profile(rs, profile)
+            model = StreamModel.from_streams(rs, profile.get_device(), profile.get_streams())
         except SourceError:
             pipeline.stop()
             raise
         self.info.update(_device_info(rs, profile.get_device()))
-        self.info.update(streams=_describe_streams(profile), **model.to_info())
+        self.info.update(streams=_describe_streams(profile.get_streams()), **model.to_info())
         self._pipeline = pipeline
         self._builder = FrameBuilder(rs, model, self)
 
@@ -470,9 +579,9 @@ class LiveSource(Source):
                 except RuntimeError as exc:
                     raise SourceError(f"the camera stopped sending frames after {index} frames: {exc}") from None
                 self._add_time("decode", (time.perf_counter() - t0) * 1000.0)
+                if not (frameset.get_color_frame() and frameset.get_depth_frame()):
+                    continue  # the pipeline's first sets, before both streams have started
                 frame = self._builder.build(frameset, index)
-                if frame is None:
-                    continue
                 index += 1
                 yield frame
         finally:
@@ -496,7 +605,9 @@ def record_live(
     """
     out = Path(out)
     if out.suffix != ".db3":
-        raise SourceError(f"recordings are written as .db3 (pyrealsense2 2.59 writes no .bag), not '{out.suffix}': {out}")
+        raise SourceError(
+            f"recordings are written as .db3 (pyrealsense2 2.59 writes no .bag), not '{out.suffix}': {out}"
+        )
     if seconds is not None and seconds <= 0 or frames is not None and frames <= 0:
         raise SourceError(f"recording length must be positive, got seconds={seconds}, frames={frames}")
     rs = _rs()

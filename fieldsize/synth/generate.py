@@ -14,7 +14,7 @@ from fieldsize.errors import ConfigError
 from fieldsize.sources.rs_writer import RealSenseWriter
 from fieldsize.synth import depth_model as dm
 from fieldsize.synth.objects import Backdrop
-from fieldsize.synth.raycast import render
+from fieldsize.synth.raycast import bounding_spheres, render
 from fieldsize.synth.rig import Pose, Rays, Rig, d435_rig
 from fieldsize.synth.scenarios import FPS, SCENARIOS, Scene
 from fieldsize.synth.shading import shade, specular_map
@@ -39,6 +39,7 @@ class _Geometry:
     """What does not change while the camera stands still: the clean colour image, truth, the depth prep."""
 
     colour: np.ndarray
+    colour_noise_sigma: np.ndarray
     truth: list[dict[str, object]]
     depth: dm.PreparedDepth
 
@@ -53,26 +54,31 @@ def output_paths(out: Path) -> tuple[Path, Path, Path]:
     return out, out.with_suffix(".truth.csv"), out.with_suffix(".scene.json")
 
 
-def _render_geometry(scene: Scene, pose: Pose, rig: Rig, rays: tuple[Rays, Rays], model: dm.DepthModel) -> _Geometry:
-    color_view = render(scene.objects, pose, rig.color, rays[0])
+def _render_geometry(scene: Scene, spheres: np.ndarray, pose: Pose, rig: Rig, rays: tuple[Rays, Rays],
+                     model: dm.DepthModel) -> _Geometry:
+    color_view = render(scene.objects, pose, rig.color, rays[0], spheres)
     colour = shade(color_view, scene.lighting, pose.world_to_camera()[0]) * np.float32(scene.exposure)
     colour = cv2.GaussianBlur(colour, (0, 0), OPTICS_BLUR_PX)
     length = int(round(scene.motion_blur_px))
     if length > 1:
         colour = cv2.blur(colour, (length, 1))
     depth_pose = pose.compose(rig.depth_to_color)
-    depth_view = render(scene.objects, depth_pose, rig.depth, rays[1])
+    depth_view = render(scene.objects, depth_pose, rig.depth, rays[1], spheres)
     specular = specular_map(depth_view, scene.lighting, depth_pose.world_to_camera()[0])
     curved = {i: roi for i, roi in depth_view.rois.items() if not isinstance(depth_view.objects[i], Backdrop)}
     prepared = dm.prepare(model, depth_view.z, depth_view.ids, curved, specular, rig.depth.fx)
-    return _Geometry(colour, truth_rows(0, color_view), prepared)
+    return _Geometry(colour, _colour_noise_sigma(colour), truth_rows(0, color_view), prepared)
 
 
-def _sensor_image(clean: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Shot-like noise growing with brightness plus a read-noise floor, then 8-bit quantisation."""
-    sigma = 0.005 + 0.012 * np.sqrt(np.clip(clean, 0.0, 1.0))
-    noisy = clean + sigma * rng.standard_normal(clean.shape, dtype=np.float32)
-    return np.clip(np.rint(noisy * 255.0), 0, 255).astype(np.uint8)
+def _colour_noise_sigma(clean: np.ndarray) -> np.ndarray:
+    """Per-pixel sensor noise in 8-bit levels: shot-like noise growing with brightness over a read-noise floor."""
+    return (255.0 * (0.005 + 0.012 * np.sqrt(np.clip(clean, 0.0, 1.0)))).astype(np.float32)
+
+
+def _sensor_image(clean: np.ndarray, sigma: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    noise = rng.standard_normal(clean.shape, dtype=np.float32)
+    noisy = cv2.scaleAdd(noise * sigma, 1.0, clean * np.float32(255.0))
+    return cv2.convertScaleAbs(cv2.max(noisy, 0.0))  # rounds and saturates to 0..255
 
 
 def generate(
@@ -102,6 +108,7 @@ def generate(
     rig = d435_rig(width, height)
     scene = spec.build(np.random.default_rng([seed, 0]), count, rig)
     rays = (Rays.of(rig.color), Rays.of(rig.depth))
+    spheres = bounding_spheres(scene.objects)
 
     recording.parent.mkdir(parents=True, exist_ok=True)
     truth = TruthWriter(truth_path)
@@ -110,10 +117,10 @@ def generate(
         with RealSenseWriter(recording, rig.color, rig.depth, rig.depth_to_color, DEPTH_SCALE_M, FPS) as writer:
             for i, pose in enumerate(scene.poses):
                 if last is None or not pose.same_as(last[0]):
-                    last = (pose, _render_geometry(scene, pose, rig, rays, model))
+                    last = (pose, _render_geometry(scene, spheres, pose, rig, rays, model))
                 geometry = last[1]
                 rng = np.random.default_rng([seed, 1, i])
-                colour = _sensor_image(geometry.colour, rng)
+                colour = _sensor_image(geometry.colour, geometry.colour_noise_sigma, rng)
                 depth = dm.measure(model, geometry.depth, rig.depth.fx, DEPTH_SCALE_M, rng)
                 writer.write(colour, depth, i / FPS)
                 truth.write([{**row, "frame": i} for row in geometry.truth])
@@ -125,7 +132,8 @@ def generate(
     return GenerateResult(recording, truth_path, scene_path, count, len(truth.fruit_ids))
 
 
-def _write_scene(path: Path, scenario: str, seed: int, frames: int, rig: Rig, model: dm.DepthModel, scene: Scene) -> None:
+def _write_scene(path: Path, scenario: str, seed: int, frames: int, rig: Rig, model: dm.DepthModel,
+                 scene: Scene) -> None:
     per_frame = []
     for i, pose in enumerate(scene.poses):
         entry: dict[str, object] = {"frame": i, "timestamp_s": i / FPS, "color_camera_pose": pose.to_dict()}
@@ -144,7 +152,7 @@ def _write_scene(path: Path, scenario: str, seed: int, frames: int, rig: Rig, mo
         "depth_model": model.to_dict(),
         "lighting": scene.lighting.to_dict(),
         "colour_motion_blur_px": scene.motion_blur_px,
-        "world": "mm; x right, y down, z away from the first camera pose; poses map colour-camera points to world",
+        "world": "mm, x right, y down (vertical), z forward; each pose maps colour-camera points into the world",
         "scene": scene.info,
         "fruit": [
             {"fruit_id": f.fruit_id, "class_name": f.class_name, "ripeness": f.ripeness,

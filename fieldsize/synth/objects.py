@@ -10,6 +10,7 @@ in front of the camera; rendering only casts rays inside it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -17,6 +18,8 @@ from fieldsize.synth.texture import PlaneTexture
 from fieldsize.types import CameraIntrinsics
 
 _NEAR_MM = 1.0
+_OUTLINE_COS = np.cos(np.linspace(0, 2 * np.pi, 24, endpoint=False))[:, None]
+_OUTLINE_SIN = np.sin(np.linspace(0, 2 * np.pi, 24, endpoint=False))[:, None]
 Box = tuple[float, float, float, float]
 
 
@@ -59,7 +62,10 @@ class Fruit:
     def radii(self) -> tuple[float, float]:
         return self.width_mm / 2.0, self.height_mm / 2.0
 
-    @property
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        return self.center, max(self.radii)
+
+    @cached_property
     def shape_matrix(self) -> np.ndarray:
         """M with (p - c)^T M (p - c) = 1 on the surface."""
         rh, rv = self.radii
@@ -125,9 +131,12 @@ class Leaf:
     lobe_phase: float
     kind = "leaf"
 
-    @property
+    @cached_property
     def axis2(self) -> np.ndarray:
         return np.cross(self.normal_vector, self.axis1)
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        return self.center, self.half_length  # the blade is never wider than 1.1 x 0.6 of its length
 
     def in_camera(self, r: np.ndarray, t: np.ndarray) -> Leaf:
         return replace(self, center=r @ self.center + t, normal_vector=r @ self.normal_vector, axis1=r @ self.axis1)
@@ -158,12 +167,8 @@ class Leaf:
         return np.broadcast_to(self.normal_vector, p.shape)
 
     def image_box(self, intr: CameraIntrinsics) -> Box | None:
-        theta = np.linspace(0, 2 * np.pi, 24, endpoint=False)
-        pts = (
-            self.center
-            + np.cos(theta)[:, None] * self.half_length * self.axis1
-            + np.sin(theta)[:, None] * 1.12 * self.half_width * self.axis2
-        )
+        along, across = self.half_length * self.axis1, 1.12 * self.half_width * self.axis2
+        pts = self.center + _OUTLINE_COS * along + _OUTLINE_SIN * across
         return _project_box(intr, pts, margin_px=2.0)
 
 
@@ -176,6 +181,9 @@ class Stem:
     radius: float
     albedo: tuple[float, float, float]
     kind = "stem"
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        return (self.start + self.end) / 2, float(np.linalg.norm(self.end - self.start)) / 2 + self.radius
 
     def in_camera(self, r: np.ndarray, t: np.ndarray) -> Stem:
         return replace(self, start=r @ self.start + t, end=r @ self.end + t)
@@ -221,9 +229,12 @@ class Backdrop:
     texture: PlaneTexture
     kind = "backdrop"
 
-    @property
+    @cached_property
     def axis2(self) -> np.ndarray:
         return np.cross(self.normal_vector, self.axis1)
+
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        return self.point, np.inf
 
     def in_camera(self, r: np.ndarray, t: np.ndarray) -> Backdrop:
         return replace(self, point=r @ self.point + t, normal_vector=r @ self.normal_vector, axis1=r @ self.axis1)
@@ -233,10 +244,6 @@ class Backdrop:
         with np.errstate(divide="ignore", invalid="ignore"):
             z = float(n @ self.point) / (n[0] * x + n[1] * y + n[2])
         return np.where(z > 0, z, np.nan)
-
-    def plane_coordinates(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        q = p - self.point
-        return q @ self.axis1, q @ self.axis2
 
     def normal(self, p: np.ndarray) -> np.ndarray:
         return np.broadcast_to(self.normal_vector, p.shape)

@@ -18,15 +18,15 @@ Roi = tuple[slice, slice]
 class View:
     """What one camera sees: z of the nearest surface (inf where nothing) and which object is there (-1).
 
-    `objects` are the scene's objects in this camera's frame, indexed like the scene's list; `rois` holds
-    the pixel block cast for every object that won at least one pixel.
+    `objects` holds the scene's objects that may be in view, in this camera's frame, by their index in the
+    scene's list; `rois` the pixel block cast for every object that won at least one pixel.
     """
 
     intrinsics: CameraIntrinsics
     rays: Rays
     z: np.ndarray
     ids: np.ndarray
-    objects: list[SceneObject]
+    objects: dict[int, SceneObject]
     rois: dict[int, Roi]
 
     def hits(self, index: int) -> tuple[Roi, np.ndarray, np.ndarray] | None:
@@ -54,13 +54,33 @@ def pixel_block(box: Box, width: int, height: int) -> Roi | None:
     return slice(r0, r1), slice(c0, c1)
 
 
-def render(objects: Sequence[SceneObject], pose: Pose, intr: CameraIntrinsics, rays: Rays) -> View:
+def bounding_spheres(objects: Sequence[SceneObject]) -> np.ndarray:
+    """(N, 4): centre and radius of a sphere around each object, for culling."""
+    return np.array([[*centre, radius] for centre, radius in (o.bounding_sphere() for o in objects)])
+
+
+def _in_frustum(spheres: np.ndarray, r: np.ndarray, t: np.ndarray, intr: CameraIntrinsics) -> np.ndarray:
+    """Which spheres may reach the image: not wholly behind the camera or beyond a side of the view."""
+    centres = spheres[:, :3] @ r.T + t
+    radius = spheres[:, 3]
+    left, right = (-0.5 - intr.cx) / intr.fx, (intr.width - 0.5 - intr.cx) / intr.fx
+    top, bottom = (-0.5 - intr.cy) / intr.fy, (intr.height - 0.5 - intr.cy) / intr.fy
+    planes = np.array([[1.0, 0.0, -left], [-1.0, 0.0, right], [0.0, 1.0, -top], [0.0, -1.0, bottom]])
+    planes /= np.linalg.norm(planes, axis=1, keepdims=True)
+    inside = np.all(centres @ planes.T >= -radius[:, None], axis=1)
+    return inside & (centres[:, 2] + radius > 0)
+
+
+def render(objects: Sequence[SceneObject], pose: Pose, intr: CameraIntrinsics, rays: Rays,
+           spheres: np.ndarray | None = None) -> View:
+    """Cast every pixel's ray; `spheres` (from `bounding_spheres`) skips objects that cannot be in view."""
     r, t = pose.world_to_camera()
-    in_camera = [o.in_camera(r, t) for o in objects]
+    candidates = range(len(objects)) if spheres is None else np.flatnonzero(_in_frustum(spheres, r, t, intr))
+    in_camera = {int(i): objects[i].in_camera(r, t) for i in candidates}
     z = np.full((intr.height, intr.width), np.inf)
     ids = np.full((intr.height, intr.width), -1, np.int32)
     rois: dict[int, Roi] = {}
-    for i, obj in enumerate(in_camera):
+    for i, obj in in_camera.items():
         box = obj.image_box(intr)
         roi = None if box is None else pixel_block(box, intr.width, intr.height)
         if roi is None:

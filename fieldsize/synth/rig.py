@@ -71,7 +71,8 @@ class Pose:
         )
 
     def same_as(self, other: Pose) -> bool:
-        return bool(np.array_equal(self.rotation, other.rotation) and np.array_equal(self.position_mm, other.position_mm))
+        same_rotation = np.array_equal(self.rotation, other.rotation)
+        return bool(same_rotation and np.array_equal(self.position_mm, other.position_mm))
 
     def to_dict(self) -> dict[str, Any]:
         return {"rotation": self.rotation.reshape(-1).tolist(), "position_mm": self.position_mm.tolist()}

@@ -59,10 +59,20 @@ def _pixel_point(rig: Rig, u: float, v: float, z: float) -> np.ndarray:
     return np.array([(u - c.cx) / c.fx * z, (v - c.cy) / c.fy * z, z])
 
 
-def _view_box(rig: Rig, fruit: Fruit) -> tuple[float, float, float, float]:
-    box = fruit.in_camera(np.eye(3), np.zeros(3)).image_box(rig.color)
-    assert box is not None  # placements keep fruit well in front of the camera
+def _random_point(rng: np.random.Generator, rig: Rig, spread: tuple[float, float], z: float) -> np.ndarray:
+    """A point at depth z seen at a random pixel; `spread` (low, high) is a share of the image on each axis."""
+    w, h = rig.color.width, rig.color.height
+    return _pixel_point(rig, rng.uniform(spread[0] * w, spread[1] * w), rng.uniform(spread[0] * h, spread[1] * h), z)
+
+
+def _view_box(rig: Rig, obj: SceneObject) -> tuple[float, float, float, float]:
+    box = obj.in_camera(np.eye(3), np.zeros(3)).image_box(rig.color)
+    assert box is not None  # placements keep everything well in front of the camera
     return box
+
+
+def _overlap(a: tuple[float, ...], b: tuple[float, ...], gap: float = 0.0) -> bool:
+    return a[0] < b[2] + gap and b[0] < a[2] + gap and a[1] < b[3] + gap and b[1] < a[3] + gap
 
 
 def build_lab(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
@@ -78,12 +88,12 @@ def build_lab(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
             break
         z = rng.uniform(300.0, 800.0)
         stage = plants.choose_stage(rng, {"ripe": 0.5, "half_ripe": 0.35, "breaker": 0.15})
-        candidate = plants.make_tomato(rng, len(fruit) + 1, _pixel_point(rig, rng.uniform(0, w), rng.uniform(0, h), z), stage)
+        candidate = plants.make_tomato(rng, len(fruit) + 1, _random_point(rng, rig, (0.0, 1.0), z), stage)
         x1, y1, x2, y2 = _view_box(rig, candidate)
         y1 -= 25.0 * rig.color.fy / z  # room for the stalk
         if x1 < gap or y1 < gap or x2 > w - 1 - gap or y2 > h - 1 - gap:
             continue
-        if any(x1 < b[2] + gap and b[0] < x2 + gap and y1 < b[3] + gap and b[1] < y2 + gap for b in boxes):
+        if any(_overlap((x1, y1, x2, y2), b, gap) for b in boxes):
             continue
         fruit.append(candidate)
         boxes.append((x1, y1, x2, y2))
@@ -95,68 +105,70 @@ def build_lab(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
 
 def build_field(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
     """A tomato plant: fruit among stems and leaves, some fruit partly behind a leaf; static camera."""
-    w, h = rig.color.width, rig.color.height
     back_z = rng.uniform(1300.0, 1700.0)
     objects: list[SceneObject] = [_backdrop(back_z, foliage(rng, (4200.0, 3400.0)))]
-    weights = {"green": 0.3, "breaker": 0.2, "half_ripe": 0.2, "ripe": 0.3}
-    fruit: list[Fruit] = []
-    wanted = int(rng.integers(8, 13))
-    for _ in range(3000):
-        if len(fruit) == wanted:
-            break
-        z = rng.uniform(300.0, 900.0)
-        candidate = plants.make_tomato(
-            rng, len(fruit) + 1, _pixel_point(rig, rng.uniform(0.06 * w, 0.94 * w), rng.uniform(0.08 * h, 0.92 * h), z),
-            plants.choose_stage(rng, weights))
-        if not plants.clear_of_fruit(candidate.center, max(candidate.radii), fruit, gap_mm=8.0):
-            continue
-        bx = _view_box(rig, candidate)
-        r_px = (bx[2] - bx[0]) / 2
-        crowded = any(
-            np.hypot((bx[0] + bx[2] - b[0] - b[2]) / 2, (bx[1] + bx[3] - b[1] - b[3]) / 2) < 0.7 * (r_px + (b[2] - b[0]) / 2)
-            for b in (_view_box(rig, f) for f in fruit))
-        if crowded:
-            continue
-        fruit.append(candidate)
+    fruit = _field_fruit(rng, rig, int(rng.integers(8, 13)))
     objects += fruit
     objects += [plants.pedicel(rng, f) for f in fruit]
-    # Main stems, behind the fruit they pass, spanning the image height.
+    objects += _main_stems(rng, rig, fruit)
+    # A leaf in front of about half the fruit, sized and offset to hide 10-60 % of it.
+    objects += [_occluding_leaf(rng, rig, f, rng.uniform(0.1, 0.6)) for f in fruit if rng.random() < 0.55]
+    objects += _clutter_leaves(rng, rig, fruit, int(rng.integers(28, 40)))
+    return Scene(objects, [Pose.identity()] * frames, _light(0.3, -0.7, -0.6, 0.4, 0.7, (1.0, 1.0, 0.95)),
+                 info={"backdrop_z_mm": back_z})
+
+
+def _field_fruit(rng: np.random.Generator, rig: Rig, count: int) -> list[Fruit]:
+    """Fruit 300-900 mm away, apart in space and never much more than a third behind each other."""
+    weights = {"green": 0.3, "breaker": 0.2, "half_ripe": 0.2, "ripe": 0.3}
+    fruit: list[Fruit] = []
+    for _ in range(3000):
+        if len(fruit) == count:
+            break
+        point = _random_point(rng, rig, (0.07, 0.93), rng.uniform(300.0, 900.0))
+        candidate = plants.make_tomato(rng, len(fruit) + 1, point, plants.choose_stage(rng, weights))
+        if not plants.clear_of_fruit(candidate.center, max(candidate.radii), fruit, gap_mm=8.0):
+            continue
+        box = _view_box(rig, candidate)
+        centre, radius = np.array([box[0] + box[2], box[1] + box[3]]) / 2, (box[2] - box[0]) / 2
+        crowded = False
+        for other in (_view_box(rig, f) for f in fruit):
+            other_centre = np.array([other[0] + other[2], other[1] + other[3]]) / 2
+            crowded |= bool(np.linalg.norm(centre - other_centre) < 0.7 * (radius + (other[2] - other[0]) / 2))
+        if not crowded:
+            fruit.append(candidate)
+    return fruit
+
+
+def _main_stems(rng: np.random.Generator, rig: Rig, fruit: list[Fruit]) -> list[SceneObject]:
+    """One to three near-vertical stems spanning the image height, clear of the fruit."""
+    stems: list[SceneObject] = []
     for _ in range(int(rng.integers(1, 4))):
         z = rng.uniform(650.0, 1150.0)
-        x = (rng.uniform(0.1, 0.9) * w - rig.color.cx) / rig.color.fx * z
-        span = 0.75 * z
-        top = np.array([x + rng.normal(0, 30), -span, z + rng.normal(0, 30)])
-        bottom = np.array([x + rng.normal(0, 30), span, z + rng.normal(0, 30)])
+        x = (rng.uniform(0.1, 0.9) * rig.color.width - rig.color.cx) / rig.color.fx * z
+        top = np.array([x + rng.normal(0, 30), -0.75 * z, z + rng.normal(0, 30)])
+        bottom = np.array([x + rng.normal(0, 30), 0.75 * z, z + rng.normal(0, 30)])
         radius = rng.uniform(5.0, 8.0)
         if all(plants.segment_distance(f.center, top, bottom) > max(f.radii) + radius + 5 for f in fruit):
-            objects.append(plants.make_stem(rng, top, bottom, radius))
-    # A leaf in front of about half the fruit, sized and offset to hide 10-60 % of it.
-    for f in fruit:
-        if rng.random() > 0.55:
-            continue
-        objects.append(_occluding_leaf(rng, rig, f, rng.uniform(0.1, 0.6)))
-    # Clutter: leaves that touch no fruit and hide none (behind them, or beside them in the image).
+            stems.append(plants.make_stem(rng, top, bottom, radius))
+    return stems
+
+
+def _clutter_leaves(rng: np.random.Generator, rig: Rig, fruit: list[Fruit], count: int) -> list[SceneObject]:
+    """Leaves that touch no fruit and hide none: behind the fruit they overlap in the image, or beside them."""
     boxes = [(_view_box(rig, f), f) for f in fruit]
-    placed = 0
+    leaves: list[SceneObject] = []
     for _ in range(600):
-        if placed == int(rng.integers(28, 40)):
+        if len(leaves) == count:
             break
-        z = rng.uniform(350.0, 1250.0)
-        leaf = plants.make_leaf(rng, _pixel_point(rig, rng.uniform(-0.1 * w, 1.1 * w), rng.uniform(-0.1 * h, 1.1 * h), z))
+        leaf = plants.make_leaf(rng, _random_point(rng, rig, (-0.1, 1.1), rng.uniform(350.0, 1250.0)))
         if not plants.clear_of_fruit(leaf.center, leaf.half_length, fruit):
             continue
-        lb = leaf.in_camera(np.eye(3), np.zeros(3)).image_box(rig.color)
-        if lb is None:
-            continue
-        hides = any(
-            lb[0] < b[2] and b[0] < lb[2] and lb[1] < b[3] and b[1] < lb[3] and leaf.center[2] - leaf.half_length < f.center[2]
-            for b, f in boxes)
-        if hides:
-            continue
-        objects.append(leaf)
-        placed += 1
-    return Scene(objects, [Pose.identity()] * frames, _light(0.3, -0.7, -0.6, 0.4, 0.7, (1.0, 1.0, 0.95)), exposure=1.0,
-                 info={"backdrop_z_mm": back_z})
+        box = _view_box(rig, leaf)
+        nearest = leaf.center[2] - leaf.half_length
+        if not any(_overlap(box, b) and nearest < f.center[2] for b, f in boxes):
+            leaves.append(leaf)
+    return leaves
 
 
 def _occluding_leaf(rng: np.random.Generator, rig: Rig, fruit: Fruit, fraction: float) -> SceneObject:
@@ -181,7 +193,7 @@ def build_row(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
     speed = rng.uniform(300.0, 500.0)  # mm/s
     step = speed / FPS
     length = step * (frames - 1)
-    row_z = rng.uniform(620.0, 740.0)
+    row_z = rng.uniform(680.0, 800.0)  # the main stems; trusses bring fruit 90-180 mm nearer
     margin = 0.5 * rig.color.width / rig.color.fx * (row_z + 300.0) + 150.0
     back_z = row_z + rng.uniform(600.0, 900.0)
     half_depth_view = 0.5 * rig.depth.width / rig.depth.fx * back_z
@@ -199,28 +211,13 @@ def build_row(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
         stem_top = np.array([px + rng.normal(0, 20), -800.0, row_z + rng.normal(0, 25)])
         stem_bottom = np.array([px + rng.normal(0, 20), 800.0, row_z + rng.normal(0, 25)])
         stems.append(plants.make_stem(rng, stem_top, stem_bottom, rng.uniform(6.0, 9.0)))
-        for _ in range(1 + int(rng.random() < 0.45)):
-            y = rng.uniform(-180.0, 220.0)
-            s = (y + 800.0) / 1600.0
-            start = stem_top + s * (stem_bottom - stem_top)
-            end = start + np.array([rng.uniform(-160, 160), rng.uniform(10, 40), -rng.uniform(60, 150)])
-            stems.append(plants.make_stem(rng, start, end, rng.uniform(2.5, 3.5)))
-            for _ in range(int(rng.integers(2, 5))):
-                attach = start + rng.uniform(0.35, 1.0) * (end - start)
-                height = rng.uniform(*plants.TOMATO_HEIGHT_MM)
-                hanging = np.array([rng.normal(0, 18), height / 2 + rng.uniform(18, 38), rng.normal(0, 18)])
-                candidate = plants.make_tomato(rng, len(fruit) + 1, attach + hanging,
-                                               plants.choose_stage(rng, weights), height_mm=height)
-                near_stem = plants.segment_distance(candidate.center, stem_top, stem_bottom) < max(candidate.radii) + 14
-                if near_stem or not plants.clear_of_fruit(candidate.center, max(candidate.radii), fruit, gap_mm=3.0):
-                    continue
-                fruit.append(candidate)
-                stems.append(plants.pedicel(rng, candidate, attach))
+        for _ in range(1 + int(rng.random() < 0.6)):
+            stems += _truss(rng, stem_top, stem_bottom, fruit, weights)
     leaves: list[SceneObject] = []
     for px in plant_x:
-        for _ in range(int(rng.integers(8, 13))):
+        for _ in range(int(rng.integers(22, 32))):
             for _ in range(30):
-                centre = np.array([px + rng.uniform(-300, 300), rng.uniform(-450, 450), row_z + rng.uniform(-230, 130)])
+                centre = np.array([px + rng.uniform(-320, 320), rng.uniform(-520, 520), row_z + rng.uniform(-170, 150)])
                 leaf = plants.make_leaf(rng, centre)
                 if plants.clear_of_fruit(leaf.center, leaf.half_length, fruit):
                     leaves.append(leaf)
@@ -239,6 +236,29 @@ def build_row(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
                  motion_blur_px=blur,
                  info={"speed_mm_s": speed, "row_z_mm": row_z, "backdrop_z_mm": back_z, "plants": len(plant_x),
                        "colour_exposure_s": exposure_s})
+
+
+def _truss(rng: np.random.Generator, stem_top: np.ndarray, stem_bottom: np.ndarray, fruit: list[Fruit],
+           weights: dict[str, float]) -> list[SceneObject]:
+    """A truss stalk from the main stem towards the aisle with 2-4 fruit hanging from it (appended to `fruit`)."""
+    y = rng.uniform(-210.0, 90.0)
+    start = stem_top + (y - stem_top[1]) / (stem_bottom[1] - stem_top[1]) * (stem_bottom - stem_top)
+    end = start + np.array([rng.uniform(-200, 200), rng.uniform(10, 40), -rng.uniform(90, 180)])
+    parts: list[SceneObject] = [plants.make_stem(rng, start, end, rng.uniform(2.5, 3.5))]
+    for _ in range(int(rng.integers(2, 5))):
+        for _ in range(6):
+            attach = start + rng.uniform(0.45, 1.0) * (end - start)
+            height = rng.uniform(*plants.TOMATO_HEIGHT_MM)
+            hanging = np.array([rng.normal(0, 18), height / 2 + rng.uniform(18, 38), rng.normal(0, 18)])
+            candidate = plants.make_tomato(rng, len(fruit) + 1, attach + hanging, plants.choose_stage(rng, weights),
+                                           height_mm=height)
+            radius = max(candidate.radii)
+            if (plants.segment_distance(candidate.center, stem_top, stem_bottom) > radius + 14
+                    and plants.clear_of_fruit(candidate.center, radius, fruit, gap_mm=3.0)):
+                fruit.append(candidate)
+                parts.append(plants.pedicel(rng, candidate, attach))
+                break
+    return parts
 
 
 def _rotation_y(angle: float) -> np.ndarray:

@@ -115,7 +115,7 @@ def shade(view: View, lighting: Lighting, world_to_camera: np.ndarray) -> np.nda
     light = world_to_camera @ lighting.direction_world
     colour = np.asarray(lighting.colour)
     image = np.zeros((view.intrinsics.height, view.intrinsics.width, 3), np.float32)
-    for index, obj in enumerate(view.objects):
+    for index, obj in view.objects.items():
         if isinstance(obj, Backdrop):
             _shade_backdrop(view, index, obj, light, lighting, image)
             continue
@@ -132,24 +132,27 @@ def shade(view: View, lighting: Lighting, world_to_camera: np.ndarray) -> np.nda
     return image
 
 
-def _shade_backdrop(view: View, index: int, obj: Backdrop, light: np.ndarray, lighting: Lighting, image: np.ndarray) -> None:
+def _shade_backdrop(view: View, index: int, obj: Backdrop, light: np.ndarray, lighting: Lighting,
+                    image: np.ndarray) -> None:
     mask = view.ids == index
     if not mask.any():
         return
     x, y = view.rays.grid(slice(None), slice(None))
-    z = np.where(mask, view.z, 0.0)
-    p = np.stack(np.broadcast_arrays(x * z, y * z, z), axis=-1)
-    s1, s2 = obj.plane_coordinates(p)
-    tex = obj.texture.sample(s1, s2)
+    z = np.where(mask, view.z, 0.0).astype(np.float32)
+    plane_coordinates = []
+    for axis in (obj.axis1, obj.axis2):  # (p - point) . axis with p = z (x, y, 1)
+        along_ray = (axis[0] * x + axis[1] * y + axis[2]).astype(np.float32)
+        plane_coordinates.append(z * along_ray - np.float32(obj.point @ axis))
+    tex = obj.texture.sample(*plane_coordinates)
     lambert = lighting.ambient + lighting.diffuse * max(float(-obj.normal_vector @ light), 0.0)
-    image[mask] = tex[mask] * (lambert * np.asarray(lighting.colour, np.float32))
+    np.copyto(image, tex * (lambert * np.asarray(lighting.colour, np.float32)), where=mask[..., None])
 
 
 def specular_map(view: View, lighting: Lighting, world_to_camera: np.ndarray) -> np.ndarray:
     """The bare highlight term (0..1) on fruit skin as this camera sees it, 0 elsewhere."""
     light = world_to_camera @ lighting.direction_world
     out = np.zeros(view.z.shape, np.float32)
-    for index, obj in enumerate(view.objects):
+    for index, obj in view.objects.items():
         if not isinstance(obj, Fruit):
             continue
         hit = view.hits(index)

@@ -1,4 +1,4 @@
-"""Procedural textures: fractal value noise and the albedo maps of backdrops (foliage, a plain board, a speckle target)."""
+"""Procedural textures: fractal value noise and the albedo maps of backdrops (foliage, plain board, speckle target)."""
 
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ def foliage(rng: np.random.Generator, size_mm: tuple[float, float], mm_per_px: f
         0.02,
         0.9,
     )
-    for (cx, cy), (a, b), angle, colour in zip(centres, axes, angles, greens):
+    for (cx, cy), (a, b), angle, colour in zip(centres, axes, angles, greens, strict=True):
         cv2.ellipse(img, (int(cx), int(cy)), (max(int(a), 1), max(int(b), 1)), float(angle), 0, 360,
                     tuple(float(c) for c in colour), -1, cv2.LINE_AA)
     for _ in range(max(1, w // 60)):  # a few stems

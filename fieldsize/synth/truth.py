@@ -38,7 +38,7 @@ def truth_rows(frame: int, view: View) -> list[dict[str, object]]:
     intr = view.intrinsics
     w, h = intr.width, intr.height
     rows = []
-    for index, obj in enumerate(view.objects):
+    for index, obj in view.objects.items():
         if not isinstance(obj, Fruit):
             continue
         box = obj.image_box(intr)
@@ -49,7 +49,9 @@ def truth_rows(frame: int, view: View) -> list[dict[str, object]]:
             continue
         cols = range(int(np.ceil(x1)), int(np.floor(x2)) + 1)
         lines = range(int(np.ceil(y1)), int(np.floor(y2)) + 1)
-        whole = int(np.count_nonzero(np.isfinite(obj.intersect(*rays_beyond(intr, lines, cols))))) if cols and lines else 0
+        whole = 0
+        if cols and lines:  # every silhouette pixel, also those beyond the image edge
+            whole = int(np.count_nonzero(np.isfinite(obj.intersect(*rays_beyond(intr, lines, cols)))))
         roi = view.rois.get(index)
         seen = int(np.count_nonzero(view.ids[roi] == index)) if roi is not None else 0
         rows.append({

@@ -1,0 +1,166 @@
+"""DIR/detections.csv: one row per detection per frame, flushed after every frame.
+
+A failed write truncates the file back to the end of the last complete frame, so whatever stopped the
+run (a full disk, Ctrl-C, a crash in a later frame) the file is a valid CSV of every finished frame.
+Non-finite numbers are written as empty cells.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from pathlib import Path
+from types import TracebackType
+from typing import IO, Any
+
+from fieldsize.errors import SinkError, SourceError
+from fieldsize.types import Flag, FrameResult
+
+# column -> decimals (None: written as is)
+COLUMNS: dict[str, int | None] = {
+    "frame": None,
+    "timestamp_s": 6,
+    "class_name": None,
+    "confidence": 3,
+    "x1": 1,
+    "y1": 1,
+    "x2": 1,
+    "y2": 1,
+    "x_mm": 2,
+    "y_mm": 2,
+    "z_mm": 2,
+    "height_mm": 2,
+    "width_mm": 2,
+    "depth_mm": 2,
+    "depth_valid_fraction": 3,
+    "flags": None,
+}
+TEXT_COLUMNS = ("class_name", "flags")
+
+
+def _number(value: float, decimals: int) -> str:
+    value = float(value)
+    return f"{value:.{decimals}f}" if math.isfinite(value) else ""
+
+
+def frame_rows(result: FrameResult) -> list[list[str]]:
+    """The CSV rows of one frame, in COLUMNS order, already formatted."""
+    frame, det, samples, meas = result.frame, result.detections, result.samples, result.measurements
+    flags = result.flags
+    rows = []
+    for i in range(len(result)):
+        values: dict[str, Any] = {
+            "frame": str(frame.index),
+            "timestamp_s": frame.timestamp_s,
+            "class_name": str(det.class_name[i]),
+            "confidence": det.confidence[i],
+            "x1": det.xyxy[i, 0],
+            "y1": det.xyxy[i, 1],
+            "x2": det.xyxy[i, 2],
+            "y2": det.xyxy[i, 3],
+            "x_mm": meas.center_mm[i, 0],
+            "y_mm": meas.center_mm[i, 1],
+            "z_mm": meas.center_mm[i, 2],
+            "height_mm": meas.height_mm[i],
+            "width_mm": meas.width_mm[i],
+            "depth_mm": samples.depth_mm[i],
+            "depth_valid_fraction": samples.valid_fraction[i],
+            "flags": Flag.describe(int(flags[i])),
+        }
+        rows.append(
+            [values[name] if decimals is None else _number(values[name], decimals) for name, decimals in COLUMNS.items()]
+        )
+    return rows
+
+
+class CsvSink:
+    """Writes detections.csv as frames arrive. Opens (and writes the header) on construction."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.rows_written = 0
+        self._file: IO[str] | None = None
+        try:
+            self._file = open(self.path, "w", newline="", encoding="utf-8", buffering=1)
+        except OSError as exc:
+            raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self._writer = csv.writer(self._file, lineterminator="\n")
+        self._good_size = 0
+        self._guarded(lambda: self._writer.writerow(COLUMNS))
+
+    def write(self, result: FrameResult) -> None:
+        if self._file is None:
+            raise SinkError(f"cannot write {self.path}: the CSV sink is closed")
+        rows = frame_rows(result)
+        if rows:
+            self._guarded(lambda: self._writer.writerows(rows))
+            self.rows_written += len(rows)
+
+    def _guarded(self, write: Any) -> None:
+        """Write and flush; on failure cut the file back to the last complete frame and raise SinkError."""
+        assert self._file is not None
+        try:
+            write()
+            self._file.flush()
+            self._good_size = self._file.tell()
+        except OSError as exc:
+            self._abandon()
+            raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+
+    def _abandon(self) -> None:
+        file, self._file = self._file, None
+        if file is None:
+            return
+        try:
+            file.close()
+        except OSError:
+            pass  # the buffered tail that failed to write is what the truncation below removes
+        try:
+            os.truncate(self.path, self._good_size)
+        except OSError:
+            pass  # nothing more can be done for a file that cannot be written at all
+
+    def close(self) -> None:
+        file, self._file = self._file, None
+        if file is not None:
+            try:
+                file.close()
+            except OSError as exc:
+                raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+
+    def __enter__(self) -> CsvSink:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+
+def read_detections_csv(path: str | Path) -> list[dict[str, Any]]:
+    """The rows of a detections.csv: `frame` int, text columns str, every other column float (NaN if empty)."""
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            if reader.fieldnames != list(COLUMNS):
+                raise SourceError(f"{path}: not a fieldsize detections CSV (header {reader.fieldnames})")
+            rows = []
+            for line, raw in enumerate(reader, start=2):
+                try:
+                    row: dict[str, Any] = {}
+                    for name in COLUMNS:
+                        cell = raw[name]
+                        if name in TEXT_COLUMNS:
+                            row[name] = cell
+                        elif name == "frame":
+                            row[name] = int(cell)
+                        else:
+                            row[name] = float(cell) if cell != "" else math.nan
+                except (TypeError, ValueError):
+                    raise SourceError(f"{path}: malformed row at line {line}") from None
+                rows.append(row)
+            return rows
+    except OSError as exc:
+        raise SourceError(f"cannot read {path}: {exc.strerror or exc}") from None

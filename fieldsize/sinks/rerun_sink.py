@@ -1,0 +1,221 @@
+"""DIR/recording.rrd: what the survey saw and measured, for the Rerun viewer and `fieldsize review`.
+
+The only module that writes Rerun data. Layout (after Rerun's live_depth_sensor example), 3D in metres
+in the colour camera frame (x right, y down, z forward), which is also `world`:
+
+    world                           ViewCoordinates RDF (static)
+    world/camera                    Pinhole of the colour camera (static, logged with the first frame)
+    world/camera/calibration        TextDocument: JSON of intrinsics, depth intrinsics, extrinsics, depth scale (static)
+    world/camera/image/color        EncodedImage, JPEG
+    world/camera/image/depth        DepthImage, raw uint16 units, meter = 1 / depth_scale
+    world/camera/image/detections   Boxes2D labelled "tomato 54x61 mm" (height x width, like the CSV's column order),
+                                    plus AnyValues height_mm, width_mm, depth_mm, confidence, flags per box
+    world/fruit                     Points3D fruit centres (metres), radius = width / 2
+    sizes/height_mm, sizes/width_mm Scalars: the frame's mean over the detections that have a size
+    stats/detections                Scalars: detections in the frame
+
+Per frame on the `frame` sequence timeline and the `time` timeline (the frame's timestamp, as a
+duration in seconds). Every frame is flushed to disk before `write` returns, so a run that stops for
+any reason leaves a file that reads back every finished frame. A failed write cuts the file back to
+the end of the last complete frame and raises SinkError.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import uuid
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import rerun as rr
+
+from fieldsize.errors import SinkError
+from fieldsize.types import Flag, Frame, FrameResult
+
+COLOR = "world/camera/image/color"
+DEPTH = "world/camera/image/depth"
+DETECTIONS = "world/camera/image/detections"
+CAMERA = "world/camera"
+CALIBRATION = "world/camera/calibration"
+FRUIT = "world/fruit"
+HEIGHT_SERIES = "sizes/height_mm"
+WIDTH_SERIES = "sizes/width_mm"
+COUNT_SERIES = "stats/detections"
+FALLBACK_RADIUS_M = 0.005  # for a fruit whose width is unknown
+
+
+def box_label(class_name: str, height_mm: float, width_mm: float) -> str:
+    if np.isfinite(height_mm) and np.isfinite(width_mm):
+        return f"{class_name} {height_mm:.0f}x{width_mm:.0f} mm"
+    return f"{class_name} (no size)"
+
+
+def calibration_json(frame: Frame) -> str:
+    return json.dumps(
+        {
+            "color_intrinsics": frame.intrinsics.to_dict(),
+            "depth_intrinsics": frame.depth_intrinsics.to_dict() if frame.depth_intrinsics else None,
+            "depth_to_color": frame.depth_to_color.to_dict() if frame.depth_to_color else None,
+            "depth_scale_m": frame.depth_scale,
+        },
+        indent=2,
+    )
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+class RerunSink:
+    """Streams FrameResults into an .rrd file. Opens the file on construction."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        jpeg_quality: int = 85,
+        log_depth: bool = True,
+        application_id: str = "fieldsize",
+        recording_id: str | None = None,
+        flush_timeout_s: float = 10.0,
+    ) -> None:
+        self.path = Path(path)
+        self.jpeg_quality = int(jpeg_quality)
+        self.log_depth = log_depth
+        self.flush_timeout_s = flush_timeout_s
+        self.recording_id = recording_id or str(uuid.uuid4())
+        self.frames_written = 0
+        self._camera_logged = False
+        self._good_size = 0
+        self._rec: rr.RecordingStream | None = rr.RecordingStream(application_id, recording_id=self.recording_id)
+        try:
+            self._rec.save(self.path)
+            self._rec.log("world", rr.ViewCoordinates.RDF, static=True)
+            self._flush()
+        except (RuntimeError, OSError) as exc:
+            self._rec = None
+            raise SinkError(f"cannot write {self.path}: {_one_line(exc)}") from None
+
+    def write(self, result: FrameResult) -> None:
+        rec = self._require_open()
+        frame = result.frame
+        if not self._camera_logged:
+            self._log_camera(rec, frame)
+        rec.set_time("frame", sequence=frame.index)
+        rec.set_time("time", duration=frame.timestamp_s)
+        rec.log(COLOR, rr.EncodedImage(contents=self._jpeg(frame.color), media_type="image/jpeg"))
+        if self.log_depth:
+            rec.log(DEPTH, rr.DepthImage(frame.depth, meter=1.0 / frame.depth_scale))
+        self._log_measurements(rec, result)
+        self._flush()
+        self.frames_written += 1
+
+    def log_static_text(self, entity_path: str, text: str, media_type: str = "text/plain") -> None:
+        """A static text document, e.g. the run's manifest."""
+        rec = self._require_open()
+        rec.log(entity_path, rr.TextDocument(text, media_type=media_type), static=True)
+        self._flush()
+
+    def _require_open(self) -> rr.RecordingStream:
+        if self._rec is None:
+            raise SinkError(f"cannot write {self.path}: the recording is closed")
+        return self._rec
+
+    def _jpeg(self, rgb: np.ndarray) -> np.ndarray:
+        ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
+        if not ok:
+            raise SinkError(f"cannot write {self.path}: JPEG encoding of a colour frame failed")
+        return buf
+
+    def _log_camera(self, rec: rr.RecordingStream, frame: Frame) -> None:
+        k = frame.intrinsics
+        rec.log(
+            CAMERA,
+            rr.Pinhole(
+                resolution=[k.width, k.height],
+                focal_length=[k.fx, k.fy],
+                principal_point=[k.cx, k.cy],
+                camera_xyz=rr.ViewCoordinates.RDF,
+            ),
+            static=True,
+        )
+        rec.log(CALIBRATION, rr.TextDocument(calibration_json(frame), media_type="text/plain"), static=True)
+        self._camera_logged = True
+
+    def _log_measurements(self, rec: rr.RecordingStream, result: FrameResult) -> None:
+        det, meas = result.detections, result.measurements
+        names = [str(n) for n in det.class_name]
+        labels = [box_label(n, h, w) for n, h, w in zip(names, meas.height_mm, meas.width_mm)]
+        # An empty frame logs empty batches, which clears the previous frame's boxes and points.
+        rec.log(
+            DETECTIONS,
+            rr.Boxes2D(array=det.xyxy, array_format=rr.Box2DFormat.XYXY, labels=labels, class_ids=det.class_id),
+            rr.AnyValues(
+                height_mm=pa.array(meas.height_mm, pa.float64()),
+                width_mm=pa.array(meas.width_mm, pa.float64()),
+                depth_mm=pa.array(result.samples.depth_mm, pa.float64()),
+                confidence=pa.array(det.confidence, pa.float64()),
+                flags=pa.array([Flag.describe(int(f)) for f in result.flags], pa.string()),
+            ),
+        )
+        located = np.isfinite(meas.center_mm).all(axis=1)
+        radii_m = np.where(np.isfinite(meas.width_mm), meas.width_mm / 2000.0, FALLBACK_RADIUS_M)[located]
+        rec.log(
+            FRUIT,
+            rr.Points3D(
+                meas.center_mm[located] / 1000.0,
+                radii=radii_m,
+                labels=[label for label, ok in zip(labels, located) if ok],
+                class_ids=det.class_id[located],
+            ),
+        )
+        for entity, values in ((HEIGHT_SERIES, meas.height_mm), (WIDTH_SERIES, meas.width_mm)):
+            finite = values[np.isfinite(values)]
+            if finite.size:
+                rec.log(entity, rr.Scalars(float(finite.mean())))
+        rec.log(COUNT_SERIES, rr.Scalars(float(len(result))))
+
+    def _flush(self) -> None:
+        """Wait until everything logged is in the file; remember the file's size as the last good end."""
+        assert self._rec is not None
+        try:
+            self._rec.flush(timeout_sec=self.flush_timeout_s)
+            self._good_size = os.path.getsize(self.path)
+        except (RuntimeError, OSError) as exc:
+            self._abandon()
+            raise SinkError(f"cannot write {self.path}: {_one_line(exc)}") from None
+
+    def _abandon(self) -> None:
+        rec, self._rec = self._rec, None
+        # Once Rerun's file writer has died, disconnecting or dropping the stream can block forever
+        # (rerun-sdk 0.41); moving it onto an in-memory sink first lets it be dropped.
+        if rec is not None:
+            rr.binary_stream(recording=rec)
+        try:
+            os.truncate(self.path, self._good_size)
+        except OSError:
+            pass  # nothing more can be done for a file that cannot be written at all
+
+    def close(self) -> None:
+        """Flush and finish the file (Rerun writes its footer, which allows random access)."""
+        if self._rec is None:
+            return
+        self._flush()
+        rec, self._rec = self._rec, None
+        try:
+            rec.disconnect()
+        except RuntimeError as exc:
+            raise SinkError(f"cannot write {self.path}: {_one_line(exc)}") from None
+
+    def __enter__(self) -> RerunSink:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
