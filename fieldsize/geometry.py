@@ -61,10 +61,10 @@ def register_depth(
 
     Returns uint16 depth in the same units, of the colour image's size, 0 where nothing maps; values are
     z in the colour camera. Each depth pixel's centre and four corners are moved to 3D at its depth,
-    transformed and projected into colour; it is written to every colour pixel whose centre lies in
-    the box around the projected corners (or, for a footprint smaller than a pixel, to the pixel under its centre),
-    keeping the nearest value. A higher-resolution colour image so gets no holes, and one at the same
-    resolution gets exactly one depth pixel per colour pixel.
+    transformed and projected into colour. The pixel is written to every colour pixel whose centre lies
+    in the box around its projected corners (to the pixel under its centre when that box holds no
+    pixel centre), keeping the nearest value. Neighbouring footprints so tile the colour image: no holes
+    where the colour camera has the higher resolution, no half-pixel shift at equal resolutions.
     """
     h, w = depth.shape
     if (w, h) != (depth_intr.width, depth_intr.height):

@@ -313,15 +313,28 @@ def test_stopping_a_playback_midway_returns_at_once(recording):
 # --- colour formats ------------------------------------------------------------------------------------
 
 
-def test_a_bgr8_recording_plays_back_as_rgb(tmp_path):
+def yuyv_grey_ramp() -> np.ndarray:
+    """Y from 16 to 235 across the image, U = V = 128: a grey ramp from black to white."""
+    yuyv = np.full((H, W, 2), 128, np.uint8)
+    yuyv[..., 0] = np.linspace(16, 235, W).astype(np.uint8)[None, :]
+    return yuyv
+
+
+@pytest.mark.parametrize("fmt", ["bgr8", "yuyv"])
+def test_colour_recorded_as_bgr8_or_yuyv_plays_back_as_rgb(tmp_path, fmt):
     rgb = frame_color(3)
-    depth = np.full((H, W), 700, np.uint16)
-    streams = {"depth": ("z16", depth), "color": ("bgr8", rgb[..., ::-1].copy())}
-    path = write_sdk_recording(tmp_path / "bgr.db3", streams)
-    source = RecordingSource(path)
+    pixels = rgb[..., ::-1].copy() if fmt == "bgr8" else yuyv_grey_ramp()
+    streams = {"depth": ("z16", np.full((H, W), 700, np.uint16)), "color": (fmt, pixels)}
+    source = RecordingSource(write_sdk_recording(tmp_path / f"{fmt}.db3", streams))
     frames = read_all(source)
-    assert len(frames) == 3 and {s["format"] for s in source.info["streams"]} == {"z16", "bgr8"}
-    np.testing.assert_array_equal(frames[2].color, rgb)
+    assert len(frames) == 3 and {s["format"] for s in source.info["streams"]} == {"z16", fmt}
+    color = frames[2].color
+    assert color.shape == (H, W, 3) and color.dtype == np.uint8
+    if fmt == "bgr8":
+        np.testing.assert_array_equal(color, rgb)
+    else:
+        assert (color[..., 0] == color[..., 1]).all() and (color[..., 1] == color[..., 2]).all()
+        assert color[0, 0, 0] == 0 and color[0, -1, 0] >= 254 and (np.diff(color[0, :, 0].astype(int)) >= 0).all()
     # One camera model and an identity extrinsic: depth is already aligned and is passed on untouched
     # (rs.align would leave about 7 % of rows and columns empty at this one-to-one scale).
     assert (frames[2].depth == 700).all() and source.info["depth_aligned_by"] == "none (already aligned)"
@@ -338,6 +351,7 @@ def test_color_formats_become_rgb():
     rng = np.random.default_rng(4)
     rgb = rng.integers(0, 256, (4, 6, 3), dtype=np.uint8)
     np.testing.assert_array_equal(color_to_rgb(rgb, "rgb8", 6, 4), rgb)
+    assert not np.shares_memory(color_to_rgb(rgb, "rgb8", 6, 4), rgb)  # the SDK reuses its buffers
     np.testing.assert_array_equal(color_to_rgb(rgb[..., ::-1].copy(), "bgr8", 6, 4), rgb)
     alpha = np.full((4, 6, 1), 255, np.uint8)
     np.testing.assert_array_equal(color_to_rgb(np.concatenate([rgb, alpha], 2), "rgba8", 6, 4), rgb)
@@ -370,6 +384,8 @@ def test_mjpeg_becomes_rgb_and_unknown_formats_fail():
     assert np.abs(decoded[4:28, 28:44].astype(int) - rgb[4:28, 28:44]).max() < 12
     with pytest.raises(SourceError, match="colour stream format 'raw16' is not supported"):
         color_to_rgb(np.zeros((4, 6), np.uint16), "raw16", 6, 4)
+    with pytest.raises(SourceError, match="a bgr8 colour frame holds 48 bytes, not the 6x4x3 expected"):
+        color_to_rgb(np.zeros((4, 6, 2), np.uint8), "bgr8", 6, 4)
 
 
 # --- live camera ---------------------------------------------------------------------------------------
@@ -581,6 +597,13 @@ def test_folder_with_suffix_layout_npy_depth_mirror_and_timestamps(tmp_path):
     assert (f.color[:, 56:] == (255, 0, 0)).all() and not f.color[:, :56].any()  # ... lands on the right
     assert (f.depth[:, 56:] == 0).all() and (f.depth[:, :56] == 900).all()
     assert f.depth_mm()[0, 0] == pytest.approx(450.0)
+
+
+def test_folder_frames_come_in_natural_name_order(tmp_path):
+    intr = CameraIntrinsics(64, 48, 60.0, 60.0, 31.5, 23.5)
+    folder = write_folder(tmp_path / "order", camera_yaml(color=intr, depth=None, ext=None),
+                          stems=("frame10", "frame2", "frame1"))  # written in this order: green 40, 41, 42
+    assert [int(f.color[0, 0, 1]) for f in read_all(FolderSource(folder))] == [42, 41, 40]
 
 
 def test_folder_already_registered_skips_registration(tmp_path):

@@ -32,7 +32,7 @@ def speed(
 
     result = run_speed(input, profile, frames)
     report = result.markdown(_command_line())
-    console.print(report, markup=False)
+    typer.echo(report)
     if write is not None:
         write.parent.mkdir(parents=True, exist_ok=True)
         write.write_text(report, encoding="utf-8")
@@ -64,7 +64,7 @@ def accuracy(
             pairs.append((s, z))
     results = run_accuracy(scenario, seeds, frames, pairs)
     report = markdown(results, _command_line())
-    console.print(report, markup=False)
+    typer.echo(report)
     if write is not None:
         write.parent.mkdir(parents=True, exist_ok=True)
         write.write_text(report, encoding="utf-8")

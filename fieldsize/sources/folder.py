@@ -4,7 +4,7 @@ Layout (one of two; subfolders win when both are present):
 
     survey/
       camera.yaml
-      color/000000.png   depth/000000.png     # paired by file stem, in sorted stem order
+      color/000000.png   depth/000000.png     # paired by file stem, in stem order (frame2 before frame10)
       color/000001.png   depth/000001.png
 
     survey/
@@ -35,6 +35,7 @@ The intrinsics describe the images after un-mirroring. Depth is registered to co
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -125,6 +126,11 @@ def _by_stem(files: list[Path], suffixes: tuple[str, ...], strip: str = "") -> d
     return found
 
 
+def _natural_key(stem: str) -> list[tuple[int, int | str]]:
+    """Sort key comparing digit runs as numbers, so frame2 comes before frame10."""
+    return [(0, int(part)) if part.isdigit() else (1, part) for part in re.split(r"(\d+)", stem) if part]
+
+
 def _find_pairs(folder: Path) -> tuple[str, list[tuple[Path, Path]]]:
     """(layout name, [(colour, depth)] in sorted stem order)."""
     if (folder / "color").is_dir() and (folder / "depth").is_dir():
@@ -149,7 +155,7 @@ def _find_pairs(folder: Path) -> tuple[str, list[tuple[Path, Path]]]:
         if unpaired_depth:
             parts.append(f"{len(unpaired_depth)} depth images without colour ({', '.join(unpaired_depth[:3])})")
         raise SourceError(f"mismatched pairs in {folder}: {'; '.join(parts)}")
-    return layout, [(colors[s], depths[s]) for s in sorted(colors)]
+    return layout, [(colors[s], depths[s]) for s in sorted(colors, key=_natural_key)]
 
 
 def _read_color(path: Path) -> np.ndarray:

@@ -46,28 +46,31 @@ def _float32_clean(value: float) -> float:
     return float(f"{value:.7g}")
 
 
+_BYTES_PER_PIXEL = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "yuyv": 2, "uyvy": 2, "y8": 1}
+
+
 def color_to_rgb(buffer: np.ndarray, fmt: str, width: int, height: int) -> np.ndarray:
     """A colour frame's pixels in stream format `fmt` (one of COLOR_FORMATS) -> an RGB uint8 copy (h, w, 3)."""
-    data = np.asarray(buffer)
-    if fmt == "rgb8":
-        return data.reshape(height, width, 3).copy()
-    if fmt == "bgr8":
-        return np.ascontiguousarray(data.reshape(height, width, 3)[..., ::-1])
-    if fmt == "rgba8":
-        return np.ascontiguousarray(data.reshape(height, width, 4)[..., :3])
-    if fmt == "bgra8":
-        return np.ascontiguousarray(data.reshape(height, width, 4)[..., 2::-1])
-    if fmt in ("yuyv", "uyvy"):
-        code = cv2.COLOR_YUV2RGB_YUYV if fmt == "yuyv" else cv2.COLOR_YUV2RGB_UYVY
-        return cv2.cvtColor(np.ascontiguousarray(data).reshape(height, width, 2), code)
-    if fmt == "y8":
-        return np.repeat(data.reshape(height, width, 1), 3, axis=2)
+    if fmt not in COLOR_FORMATS:
+        raise SourceError(f"colour stream format '{fmt}' is not supported (supported: {', '.join(COLOR_FORMATS)})")
+    data = np.ascontiguousarray(buffer).view(np.uint8).reshape(-1)  # the SDK shows yuyv as uint16 pixels
     if fmt == "mjpeg":
-        bgr = cv2.imdecode(np.frombuffer(data.tobytes(), np.uint8), cv2.IMREAD_COLOR)
+        bgr = cv2.imdecode(data, cv2.IMREAD_COLOR)
         if bgr is None or bgr.shape[:2] != (height, width):
             raise SourceError(f"a colour frame's MJPEG data could not be decoded as {width}x{height}")
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-    raise SourceError(f"colour stream format '{fmt}' is not supported (supported: {', '.join(COLOR_FORMATS)})")
+    channels = _BYTES_PER_PIXEL[fmt]
+    if data.size != width * height * channels:
+        raise SourceError(f"a {fmt} colour frame holds {data.size} bytes, not the {width}x{height}x{channels} expected")
+    pixels = data.reshape(height, width, channels)
+    if fmt in ("yuyv", "uyvy"):
+        return cv2.cvtColor(pixels, cv2.COLOR_YUV2RGB_YUYV if fmt == "yuyv" else cv2.COLOR_YUV2RGB_UYVY)
+    if fmt == "y8":
+        return np.repeat(pixels, 3, axis=2)
+    # Copies: the SDK reuses its frame buffers.
+    if fmt in ("rgb8", "rgba8"):
+        return pixels[..., :3].copy()
+    return pixels[..., 2::-1].copy()  # bgr8, bgra8
 
 
 def _intrinsics(rs_intr: Any) -> CameraIntrinsics:
