@@ -36,6 +36,28 @@ def prepare_out_dir(out_dir: Path) -> SurveyOutputs:
     return SurveyOutputs(out_dir, out_dir / "detections.csv", out_dir / "recording.rrd", out_dir / "manifest.json")
 
 
+class EmptyInputError(SourceError):
+    """The input played to the end but held nothing to measure (no frames, or no depth at all)."""
+
+
+def check_measured(stats: SurveyStats, input_spec: str) -> None:
+    if stats.frames == 0:
+        raise EmptyInputError(f"{input_spec} holds no frames")
+    if stats.empty_depth_frames == stats.frames:
+        raise EmptyInputError(
+            f"depth is empty (all zero) in all {stats.frames} frames of {input_spec}: "
+            "nothing could be located (is the depth stream recorded and the emitter on?)"
+        )
+
+
+def finish_quietly(manifest: ManifestWriter, stats: SurveyStats, status: str) -> None:
+    """Record how the run ended without letting a second failure (a full disk) hide the first."""
+    try:
+        manifest.finish(stats.to_dict(), status=status)
+    except SinkError:
+        pass
+
+
 def survey(
     input_spec: str,
     profile_name: str,
@@ -88,24 +110,14 @@ def survey(
             sinks.append(manifest)
             try:
                 run(source, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats)
+                check_measured(stats, input_spec)
             except FieldsizeError as exc:
-                manifest.finish(stats.to_dict(), status=f"failed: {exc}")
-                if stats.frames == 0:
+                finish_quietly(manifest, stats, f"failed: {exc}")
+                if stats.frames == 0 or isinstance(exc, EmptyInputError):
                     raise
                 raise type(exc)(f"{exc} ({stats.frames} frames measured before it are in {out_dir})") from exc
             except KeyboardInterrupt:
-                manifest.finish(stats.to_dict(), status="interrupted")
+                finish_quietly(manifest, stats, "interrupted")
                 raise
-            if stats.frames and stats.empty_depth_frames == stats.frames:
-                message = (
-                    f"depth is empty (all zero) in all {stats.frames} frames of {input_spec}: "
-                    "nothing could be located (is the depth stream recorded and the emitter on?)"
-                )
-                manifest.finish(stats.to_dict(), status=f"failed: {message}")
-                raise SourceError(message)
-            if stats.frames == 0:
-                message = f"{input_spec} holds no frames"
-                manifest.finish(stats.to_dict(), status=f"failed: {message}")
-                raise SourceError(message)
             manifest.finish(stats.to_dict(), status="complete")
     return stats, outputs

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fieldsize.errors import SinkError
+from fieldsize.errors import SinkError, SourceError
 from fieldsize.sinks import CsvSink, ManifestWriter, RerunSink, read_detections_csv, read_frame, read_rrd_summary
 from fieldsize.sinks.csv_sink import COLUMNS
 from fieldsize.types import (
@@ -109,7 +109,6 @@ def test_csv_columns_rounding_nan_and_flags(tmp_path: Path) -> None:
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
     assert rows[0] == list(COLUMNS)
-    assert rows[0][:4] == ["frame", "timestamp_s", "class_name", "confidence"]
     assert len(rows) - 1 == sum(DETECTIONS_PER_FRAME) == sink.rows_written
     first = dict(zip(rows[0], rows[1]))
     assert first == {
@@ -241,6 +240,30 @@ def test_rrd_without_depth(tmp_path: Path) -> None:
     assert got.depth is None and got.color is not None
 
 
+def test_rrd_without_fifo_support_rerun_writes_the_file_itself(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delattr(os, "mkfifo")  # as on Windows
+    path = tmp_path / "recording.rrd"
+    with RerunSink(path) as sink:
+        for result in survey_results()[:2]:
+            sink.write(result)
+    s = read_rrd_summary(path)
+    assert (s["frames"], s["detections_per_frame"], s["finalized"]) == (2, [2, 0], True)
+
+
+def test_rrd_reader_errors_and_empty_recording(tmp_path: Path) -> None:
+    with pytest.raises(SourceError, match="recording not found"):
+        read_rrd_summary(tmp_path / "missing.rrd")
+    (tmp_path / "garbage.rrd").write_bytes(b"not a recording")
+    with pytest.raises(SourceError, match="cannot read recording"):
+        read_rrd_summary(tmp_path / "garbage.rrd")
+    with RerunSink(tmp_path / "empty.rrd"):
+        pass
+    s = read_rrd_summary(tmp_path / "empty.rrd")
+    assert (s["frames"], s["detections"], s["camera"], s["finalized"]) == (0, 0, None, True)
+    with pytest.raises(SourceError, match="no frame 0"):
+        read_frame(tmp_path / "empty.rrd", 0)
+
+
 def test_rrd_survives_a_killed_process(tmp_path: Path) -> None:
     """No __exit__, no close, no atexit: the process dies after its fifth frame."""
     path = tmp_path / "recording.rrd"
@@ -254,11 +277,44 @@ def test_rrd_survives_a_killed_process(tmp_path: Path) -> None:
             sink.write(make_result(i, i % 3))
         os.kill(os.getpid(), signal.SIGKILL)
     """
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=120)
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=120, env=env)
     assert proc.returncode == -9, proc.stderr.decode()[-2000:]
+    assert list(tmp.iterdir()) == []  # the FIFO the recording is relayed through is already gone
     s = read_rrd_summary(path)
     assert (s["frames"], s["detections_per_frame"], s["finalized"]) == (5, [0, 1, 2, 0, 1], False)
     np.testing.assert_array_equal(read_frame(path, 4).depth, make_result(4, 1).frame.depth)
+
+
+def test_ctrl_c_mid_run_leaves_valid_files(tmp_path: Path) -> None:
+    """SIGINT lands wherever the loop happens to be; the with-blocks still close both files."""
+    script = f"""
+        import json, os, signal, sys, threading
+        sys.path.insert(0, {str(Path(__file__).parent)!r})
+        from test_sinks import make_result
+        from fieldsize.sinks import CsvSink, RerunSink
+        threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+        try:
+            with CsvSink({str(tmp_path / "d.csv")!r}) as csv_sink, RerunSink({str(tmp_path / "r.rrd")!r}) as rrd:
+                for i in range(100_000):
+                    r = make_result(i, 1 + i % 3)
+                    csv_sink.write(r)
+                    rrd.write(r)
+        except KeyboardInterrupt:
+            print(json.dumps([csv_sink.rows_written, rrd.frames_written]))
+    """
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    rows_written, frames_written = json.loads(proc.stdout.decode().strip().splitlines()[-1])
+    assert frames_written > 4
+    assert len(read_detections_csv(tmp_path / "d.csv")) == rows_written
+    s = read_rrd_summary(tmp_path / "r.rrd")
+    assert s["finalized"] is True
+    # the frame being logged when the signal came may be in the file in part (its image, not its boxes)
+    assert s["frames"] in (frames_written, frames_written + 1)
+    assert s["detections_per_frame"][:frames_written] == [1 + i % 3 for i in range(frames_written)]
 
 
 def test_full_disk_raises_and_leaves_valid_files(tmp_path: Path) -> None:
@@ -270,7 +326,7 @@ def test_full_disk_raises_and_leaves_valid_files(tmp_path: Path) -> None:
         import numpy as np
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_sinks import make_result
-        from fieldsize.errors import SinkError
+        from fieldsize.errors import SinkError, SourceError
         from fieldsize.sinks import CsvSink, RerunSink
         from fieldsize.types import CameraIntrinsics
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

@@ -8,6 +8,7 @@ Non-finite numbers are written as empty cells.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 from pathlib import Path
@@ -74,36 +75,44 @@ def frame_rows(result: FrameResult) -> list[list[str]]:
     return rows
 
 
+def _csv_text(rows: list[list[str]]) -> str:
+    buffer = io.StringIO()
+    csv.writer(buffer, lineterminator="\n").writerows(rows)
+    return buffer.getvalue()
+
+
 class CsvSink:
-    """Writes detections.csv as frames arrive. Opens (and writes the header) on construction."""
+    """Writes detections.csv as frames arrive. Opens (and writes the header) on construction.
+
+    Each frame's rows go out in one write followed by a flush, so an interrupt never leaves part of a frame.
+    """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.rows_written = 0
+        self._good_size = 0
         self._file: IO[str] | None = None
         try:
-            self._file = open(self.path, "w", newline="", encoding="utf-8", buffering=1)
+            self._file = open(self.path, "w", newline="", encoding="utf-8")
         except OSError as exc:
             raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        self._writer = csv.writer(self._file, lineterminator="\n")
-        self._good_size = 0
-        self._guarded(lambda: self._writer.writerow(COLUMNS))
+        self._append(_csv_text([list(COLUMNS)]))
 
     def write(self, result: FrameResult) -> None:
         if self._file is None:
             raise SinkError(f"cannot write {self.path}: the CSV sink is closed")
         rows = frame_rows(result)
         if rows:
-            self._guarded(lambda: self._writer.writerows(rows))
+            self._append(_csv_text(rows))
             self.rows_written += len(rows)
 
-    def _guarded(self, write: Any) -> None:
+    def _append(self, text: str) -> None:
         """Write and flush; on failure cut the file back to the last complete frame and raise SinkError."""
         assert self._file is not None
         try:
-            write()
+            self._file.write(text)
             self._file.flush()
-            self._good_size = self._file.tell()
+            self._good_size = os.fstat(self._file.fileno()).st_size
         except OSError as exc:
             self._abandon()
             raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None

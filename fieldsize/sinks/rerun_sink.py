@@ -18,16 +18,24 @@ Per frame on the `frame` sequence timeline and the `time` timeline (the frame's 
 duration in seconds). Every frame is flushed to disk before `write` returns, so a run that stops for
 any reason leaves a file that reads back every finished frame. A failed write cuts the file back to
 the end of the last complete frame and raises SinkError.
+
+Rerun saves into a FIFO that `_FileRelay` copies to the real file. Why: once rerun-sdk 0.41's own
+file writer meets a write error (a full disk), every later flush, disconnect or garbage collection of
+the stream can block forever, so the process could not even exit. Through the relay Rerun never sees
+the error. Without os.mkfifo (Windows) Rerun writes the file itself.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import select
+import tempfile
+import threading
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
-from typing import Any
 
 import cv2
 import numpy as np
@@ -68,8 +76,107 @@ def calibration_json(frame: Frame) -> str:
 
 
 def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        return exc.strerror
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
+
+
+class _FileRelay:
+    """Copies what Rerun writes into a FIFO to `path`, while a Rerun flush or disconnect runs."""
+
+    def __init__(self, path: Path) -> None:
+        self._tmpdir = tempfile.TemporaryDirectory(prefix="fieldsize-rrd-")
+        self.fifo = Path(self._tmpdir.name) / "stream.rrd"
+        os.mkfifo(self.fifo)
+        self._fd = os.open(self.fifo, os.O_RDONLY | os.O_NONBLOCK)  # before Rerun opens the writing end
+        self._writer_open = True
+        self.good_size = 0  # the file's size at the end of the last complete frame
+        self.error: OSError | None = None  # the first write error; later bytes are discarded
+        try:
+            self._file = open(path, "wb")
+        except OSError:
+            self.close()
+            raise
+
+    def remove_fifo(self) -> None:
+        self._tmpdir.cleanup()
+
+    def run(self, action: Callable[[], None]) -> None:
+        """Run `action` in a helper thread, copying the pipe until it returns; re-raise what it raised."""
+        wake_read, wake_write = os.pipe()
+        failure: list[BaseException] = []
+
+        def target() -> None:
+            try:
+                action()
+            except BaseException as exc:  # handed to the caller's thread below
+                failure.append(exc)
+            finally:
+                os.write(wake_write, b"x")
+
+        helper = threading.Thread(target=target, name="fieldsize-rrd-flush", daemon=True)
+        helper.start()
+        poller = select.poll()
+        poller.register(wake_read, select.POLLIN)
+        if self._writer_open:
+            poller.register(self._fd, select.POLLIN)
+        try:
+            done = False
+            while not done:
+                for fd, _ in poller.poll():
+                    if fd == wake_read:
+                        done = True
+                    elif not self._copy_available():
+                        poller.unregister(self._fd)
+            helper.join()
+            self._copy_available()  # what Rerun wrote just before the action returned
+        finally:
+            if not helper.is_alive():  # else (Ctrl-C mid-flush) the helper still needs its wake pipe
+                os.close(wake_read)
+                os.close(wake_write)
+        if failure:
+            raise failure[0]
+        if self.error is None:
+            try:
+                self._file.flush()
+                self.good_size = self._file.tell()
+            except OSError as exc:
+                self.error = exc
+
+    def _copy_available(self) -> bool:
+        """Copy everything in the pipe; False once Rerun has closed its end."""
+        while self._writer_open:
+            try:
+                data = os.read(self._fd, 1 << 20)
+            except BlockingIOError:
+                return True
+            if not data:
+                self._writer_open = False
+            elif self.error is None:
+                try:
+                    self._file.write(data)
+                except OSError as exc:
+                    self.error = exc
+        return False
+
+    def close(self) -> None:
+        file = getattr(self, "_file", None)
+        if file is not None:
+            try:
+                if self.error is None:
+                    file.flush()
+                    os.fsync(file.fileno())
+                file.close()
+            except OSError as exc:
+                self.error = self.error or exc
+        if self.error is not None and file is not None:
+            try:
+                os.truncate(file.name, self.good_size)
+            except OSError:
+                pass  # nothing more can be done for a file that cannot be written at all
+        os.close(self._fd)
+        self._tmpdir.cleanup()
 
 
 class RerunSink:
@@ -91,15 +198,21 @@ class RerunSink:
         self.recording_id = recording_id or str(uuid.uuid4())
         self.frames_written = 0
         self._camera_logged = False
-        self._good_size = 0
-        self._rec: rr.RecordingStream | None = rr.RecordingStream(application_id, recording_id=self.recording_id)
+        self._relay: _FileRelay | None = None
         try:
-            self._rec.save(self.path)
-            self._rec.log("world", rr.ViewCoordinates.RDF, static=True)
-            self._flush()
+            if hasattr(os, "mkfifo"):
+                self._relay = _FileRelay(self.path)
+            rec = rr.RecordingStream(application_id, recording_id=self.recording_id)
+            rec.save(self._relay.fifo if self._relay else self.path)
+            if self._relay is not None:
+                self._relay.remove_fifo()  # both ends are open; a killed process leaves nothing behind
         except (RuntimeError, OSError) as exc:
-            self._rec = None
+            if self._relay is not None:
+                self._relay.close()
             raise SinkError(f"cannot write {self.path}: {_one_line(exc)}") from None
+        self._rec: rr.RecordingStream | None = rec
+        rec.log("world", rr.ViewCoordinates.RDF, static=True)
+        self._flush()
 
     def write(self, result: FrameResult) -> None:
         rec = self._require_open()
@@ -181,36 +294,42 @@ class RerunSink:
         rec.log(COUNT_SERIES, rr.Scalars(float(len(result))))
 
     def _flush(self) -> None:
-        """Wait until everything logged is in the file; remember the file's size as the last good end."""
-        assert self._rec is not None
+        """Return once everything logged is in the file; on failure close and raise SinkError."""
+        rec = self._require_open()
         try:
-            self._rec.flush(timeout_sec=self.flush_timeout_s)
-            self._good_size = os.path.getsize(self.path)
-        except (RuntimeError, OSError) as exc:
-            self._abandon()
-            raise SinkError(f"cannot write {self.path}: {_one_line(exc)}") from None
+            if self._relay is None:
+                rec.flush(timeout_sec=self.flush_timeout_s)
+                return
+            self._relay.run(lambda: rec.flush(timeout_sec=self.flush_timeout_s))
+            error: BaseException | None = self._relay.error
+        except RuntimeError as exc:
+            error = exc
+        if error is not None:
+            self._rec = None
+            self._finish(rec)
+            raise SinkError(f"cannot write {self.path}: {_one_line(error)}")
 
-    def _abandon(self) -> None:
-        rec, self._rec = self._rec, None
-        # Once Rerun's file writer has died, disconnecting or dropping the stream can block forever
-        # (rerun-sdk 0.41); moving it onto an in-memory sink first lets it be dropped.
-        if rec is not None:
-            rr.binary_stream(recording=rec)
+    def _finish(self, rec: rr.RecordingStream) -> None:
+        """Disconnect (Rerun writes its footer, which allows random access) and close the file."""
+        if self._relay is None:
+            rec.disconnect()
+            return
         try:
-            os.truncate(self.path, self._good_size)
-        except OSError:
-            pass  # nothing more can be done for a file that cannot be written at all
+            self._relay.run(rec.disconnect)
+        finally:
+            self._relay.close()
 
     def close(self) -> None:
-        """Flush and finish the file (Rerun writes its footer, which allows random access)."""
         if self._rec is None:
             return
         self._flush()
         rec, self._rec = self._rec, None
         try:
-            rec.disconnect()
+            self._finish(rec)
         except RuntimeError as exc:
             raise SinkError(f"cannot write {self.path}: {_one_line(exc)}") from None
+        if self._relay is not None and self._relay.error is not None:
+            raise SinkError(f"cannot write {self.path}: {_one_line(self._relay.error)}")
 
     def __enter__(self) -> RerunSink:
         return self

@@ -17,6 +17,7 @@ from typing import Any
 import cv2
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import rerun as rr
 from datafusion import col, lit
 
@@ -57,24 +58,16 @@ def _reader(path: Path) -> rr.chunk.RrdReader:
             warnings.filterwarnings("ignore", message="RRD file has no footer")
             return rr.chunk.RrdReader(path)
     except (RuntimeError, ValueError, OSError) as exc:
-        raise SourceError(f"cannot read recording {path}: {str(exc).splitlines()[0]}") from None
+        raise _fail(path, exc) from None
 
 
-def _store(path: Path, *, drop_images: bool = False, content: list[str] | None = None) -> rr.chunk.ChunkStore:
+def _fail(path: Path, exc: BaseException) -> SourceError:
+    return SourceError(f"cannot read recording {path}: {str(exc).splitlines()[0]}")
+
+
+def _is_finalized(reader: rr.chunk.RrdReader) -> bool:
     try:
-        stream = _reader(path).stream()
-        if content is not None:
-            stream = stream.filter(content=content)
-        if drop_images:
-            stream = stream.drop(components=IMAGE_PAYLOADS)
-        return stream.collect()
-    except (RuntimeError, ValueError) as exc:
-        raise SourceError(f"cannot read recording {path}: {str(exc).splitlines()[0]}") from None
-
-
-def _is_finalized(path: Path) -> bool:
-    try:
-        _reader(path).store()
+        reader.store()
     except RuntimeError:  # "Legacy RRD without footer": the writer never closed the file
         return False
     return True
@@ -113,7 +106,13 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
     box's logged height_mm, width_mm, depth_mm, confidence, flags in frame order.
     """
     path = Path(path)
-    store = _store(path, drop_images=True)
+    reader = _reader(path)
+    try:
+        store = reader.stream().drop(components=IMAGE_PAYLOADS).collect()
+        recordings = reader.recordings()
+        finalized = _is_finalized(reader)
+    except (RuntimeError, ValueError) as exc:
+        raise _fail(path, exc) from None
     static_rows = _rows(store, None, [f"/{CAMERA}", f"/{CALIBRATION}"])
     static = static_rows[0] if static_rows else {}
     calibration_text = static.get(_column(CALIBRATION, "TextDocument:text"))
@@ -134,12 +133,11 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
             value = row.get(_column(entity, "Scalars:scalars"))
             if value:
                 means[key][index] = float(value[0])
-    application_id, recording_id = _store_ids(path)
     return {
         "path": str(path),
-        "application_id": application_id,
-        "recording_id": recording_id,
-        "finalized": _is_finalized(path),
+        "application_id": recordings[0].application_id if recordings else None,
+        "recording_id": recordings[0].recording_id if recordings else None,
+        "finalized": finalized,
         "frames": len(frame_indices),
         "frame_indices": frame_indices,
         "detections_per_frame": boxes_per_frame,
@@ -152,21 +150,16 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
     }
 
 
-def _store_ids(path: Path) -> tuple[str | None, str | None]:
-    recordings = _reader(path).recordings()
-    if not recordings:
-        return None, None
-    return recordings[0].application_id, recordings[0].recording_id
-
-
 def read_frame(path: str | Path, index: int) -> RecordedFrame:
-    """One frame's colour, raw depth and boxes, decoded."""
+    """One frame's colour, raw depth and boxes, decoded. Only the chunks holding that frame are kept."""
     path = Path(path)
-    store = _store(path, content=[f"/{COLOR}", f"/{DEPTH}", f"/{DETECTIONS}"])
     try:
-        table = store.reader(index="frame").filter(col("frame") == lit(int(index))).to_arrow_table()
-    except ValueError:
-        table = None
+        stream = _reader(path).stream().filter(content=[f"/{COLOR}", f"/{DEPTH}", f"/{DETECTIONS}"], is_static=False)
+        chunks = [chunk for chunk in stream if _holds_frame(chunk, index)]
+        frames = rr.chunk.ChunkStore.from_chunks(chunks).reader(index="frame") if chunks else None
+        table = frames.filter(col("frame") == lit(int(index))).to_arrow_table() if frames is not None else None
+    except (RuntimeError, ValueError) as exc:
+        raise _fail(path, exc) from None
     if table is None or table.num_rows == 0:
         raise SourceError(f"{path}: no frame {index} in the recording")
     payloads = [_column(COLOR, "EncodedImage:blob"), _column(DEPTH, "DepthImage:buffer")]
@@ -179,6 +172,11 @@ def read_frame(path: str | Path, index: int) -> RecordedFrame:
         boxes_xyxy=_boxes_xyxy(row),
         labels=list(row.get(_column(DETECTIONS, "Boxes2D:labels")) or []),
     )
+
+
+def _holds_frame(chunk: rr.chunk.Chunk, index: int) -> bool:
+    batch = chunk.to_record_batch()
+    return "frame" in batch.schema.names and bool(pc.any(pc.equal(batch.column("frame"), index)).as_py())
 
 
 def _payload(table: pa.Table, name: str) -> np.ndarray | None:
