@@ -44,22 +44,23 @@ def match(pred_xyxy: np.ndarray, true_xyxy: np.ndarray, min_iou: float = 0.5) ->
 class Score:
     """Accumulated errors of one method over many frames."""
 
-    errors: dict[str, list[float]] = field(default_factory=lambda: {q: [] for q in QUANTITIES})
+    errors: dict[str, list[float]] = field(default_factory=lambda: {q: [] for q in QUANTITIES})  # and extras
     truths: int = 0  # truth fruit the method should locate
     matched: int = 0  # of which a detection was matched
     located: int = 0  # of which the method gave a finite position and size
     false_positives: int = 0
 
     def add(self, estimate: dict[str, float], truth: dict[str, float]) -> None:
-        for q in QUANTITIES:
-            self.errors[q].append(float(estimate[q]) - float(truth[q]))
+        for q, value in estimate.items():
+            if q in truth:
+                self.errors.setdefault(q, []).append(float(value) - float(truth[q]))
 
     def rmse(self, q: str) -> float:
-        e = np.asarray(self.errors[q])
+        e = np.asarray(self.errors.get(q, []))
         return float(np.sqrt(np.mean(e**2))) if e.size else float("nan")
 
     def bias(self, q: str) -> float:
-        e = np.asarray(self.errors[q])
+        e = np.asarray(self.errors.get(q, []))
         return float(np.mean(e)) if e.size else float("nan")
 
     @property
@@ -89,16 +90,19 @@ def score_frame(
     truth_values: dict[str, np.ndarray],
     min_iou: float = 0.5,
 ) -> list[tuple[int, int]]:
-    """Add one frame's matched errors to `score`; returns the pairs it matched."""
+    """Add one frame's matched errors to `score`; returns the pairs it matched.
+
+    `pred_values` holds at least QUANTITIES; any further key that `truth_values` also has is scored too.
+    """
     pairs = match(pred_xyxy, truth_xyxy, min_iou)
     score.truths += len(truth_xyxy)
     score.matched += len(pairs)
     score.false_positives += len(pred_xyxy) - len(pairs)
     for p, t in pairs:
-        estimate = {q: pred_values[q][p] for q in QUANTITIES}
-        if all(np.isfinite(v) for v in estimate.values()):
+        estimate = {q: pred_values[q][p] for q in pred_values}
+        if all(np.isfinite(estimate[q]) for q in QUANTITIES):
             score.located += 1
-            score.add(estimate, {q: truth_values[q][t] for q in QUANTITIES})
+            score.add(estimate, {q: truth_values[q][t] for q in pred_values if q in truth_values})
     return pairs
 
 

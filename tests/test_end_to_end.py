@@ -1,6 +1,7 @@
 """synth -> real .db3 -> survey -> CSV and .rrd read back -> compared with the ground truth."""
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -89,3 +90,57 @@ def test_interrupt_keeps_everything_measured(lab_recording, tmp_path):
     assert read_rrd_summary(tmp_path / "run" / "recording.rrd")["frames"] == 3
     manifest = json.loads((tmp_path / "run" / "manifest.json").read_text())
     assert manifest["status"] == "interrupted" and manifest["frames"] == 3
+
+
+def _write_folder(folder, frames, intr, depth_scale):
+    import cv2
+    import yaml
+
+    (folder / "color").mkdir(parents=True)
+    (folder / "depth").mkdir()
+    for f in frames:
+        cv2.imwrite(str(folder / "color" / f"{f.index:06d}.png"), cv2.cvtColor(f.color, cv2.COLOR_RGB2BGR))
+        cv2.imwrite(str(folder / "depth" / f"{f.index:06d}.png"), f.depth)
+    camera = {"color": intr.to_dict(), "depth_scale": depth_scale, "depth_registered": True}
+    (folder / "camera.yaml").write_text(yaml.safe_dump(camera))
+
+
+def test_folder_input_measures_like_the_recording(lab_run, tmp_path):
+    from fieldsize.sources import open_source
+
+    _, outputs, recording = lab_run
+    with open_source(str(recording)) as source:
+        frames = list(source)
+    _write_folder(tmp_path / "frames", frames, frames[0].intrinsics, frames[0].depth_scale)
+    _, folder_outputs = survey(str(tmp_path / "frames"), "tomato-d435", tmp_path / "run")
+    mine = read_detections_csv(folder_outputs.detections_csv)
+    theirs = read_detections_csv(outputs.detections_csv)
+    assert len(mine) == len(theirs) == LAB_FRAMES * LAB_FRUIT
+    key = lambda r: (r["frame"], r["x1"], r["y1"])  # noqa: E731
+    for a, b in zip(sorted(mine, key=key), sorted(theirs, key=key)):
+        for q in ("x_mm", "y_mm", "z_mm", "height_mm", "width_mm"):
+            assert a[q] == pytest.approx(b[q], abs=0.01)
+
+
+def test_mango_kinect_profile_on_a_real_kinect_frame(shared_data, tmp_path):
+    import yaml
+
+    tum = shared_data / "rgbd" / "tum_kinect1"
+    folder = tmp_path / "tum"
+    (folder / "color").mkdir(parents=True)
+    (folder / "depth").mkdir()
+    shutil.copy(tum / "TUM_color.png", folder / "color" / "000000.png")
+    shutil.copy(tum / "TUM_depth.png", folder / "depth" / "000000.png")
+    k = json.loads((tum / "camera_primesense.json").read_text())["intrinsic_matrix"]
+    camera = {"color": {"width": 640, "height": 480, "fx": k[0], "fy": k[4], "cx": k[6], "cy": k[7]},
+              "depth_scale": 0.0002, "depth_registered": True}
+    (folder / "camera.yaml").write_text(yaml.safe_dump(camera))
+    stats, outputs = survey(str(folder), "mango-kinect2", tmp_path / "run")
+    manifest = json.loads(outputs.manifest.read_text())
+    assert stats.frames == 1 and manifest["status"] == "complete"
+    assert manifest["source"]["kind"] == "folder" and manifest["input"]["kind"] == "folder"
+    # Whatever the colour detector takes for fruit in this office scene is located in 3D within the
+    # Kinect's range, never at the 0 of a depth hole.
+    for row in read_detections_csv(outputs.detections_csv):
+        if np.isfinite(row["z_mm"]):
+            assert 400 < row["z_mm"] < 6000

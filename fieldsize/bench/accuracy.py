@@ -84,6 +84,9 @@ def evaluate_recording(
             if t is not None:
                 keep = t["visible_fraction"] >= MIN_VISIBLE
                 t = {k: v[keep] for k, v in t.items()}
+                # Seed 000's truth Z is the fruit's front surface; on a spheroid seen side-on that is
+                # about half the width nearer than the centre.
+                t["z_front_mm"] = t["z_mm"] - t["width_mm"] / 2
                 truth_fruit += int(keep.sum())
             for result, (sampler, sizer) in zip(methods, plugins):
                 t0 = time.perf_counter()
@@ -100,6 +103,7 @@ def evaluate_recording(
                     "z_mm": meas.center_mm[:, 2],
                     "height_mm": meas.height_mm,
                     "width_mm": meas.width_mm,
+                    "z_front_mm": meas.center_mm[:, 2],
                 }
                 score_frame(result.score, detections.xyxy, values, t["xyxy"], t, MIN_IOU)
     return frames, truth_fruit
@@ -142,20 +146,24 @@ def markdown(results: list[ScenarioResult], command: str) -> str:
         "RealSense D435-like recordings (`fieldsize synth`), colour detector for every method; errors are "
         "estimate - truth in mm, the truth being the fruit centre in the colour camera frame and its true "
         f"height and width. Location rate: truth fruit (at least {MIN_VISIBLE:.0%} visible) with a matched "
-        f"detection (box IoU >= {MIN_IOU}) and a finite position and size.",
+        f"detection (box IoU >= {MIN_IOU}) and a finite position and size. 'Z vs front' scores the "
+        "reported Z against the fruit's front surface (centre z - width / 2), the reference seed 000 "
+        "measured its Z against; the other columns use the centre.",
         "",
     ]
     for r in results:
         lines += [
             f"## `{r.scenario}` (seeds {', '.join(map(str, r.seeds))}; {r.frames} frames, {r.truth_fruit} truth fruit sightings)",
             "",
-            "| method | RMSE X | RMSE Y | RMSE Z | RMSE h | RMSE w | bias X | bias Y | bias Z | bias h | bias w | located | ms/fruit |",
-            "|---|" + "---:|" * 12,
+            "| method | RMSE X | RMSE Y | RMSE Z | RMSE h | RMSE w | bias X | bias Y | bias Z | bias h | bias w "
+            "| RMSE / bias Z vs front | located | ms/fruit |",
+            "|---|" + "---:|" * 13,
         ]
         for m in r.methods:
             s = m.score
             rmse = " | ".join(_fmt(s.rmse(q)) for q in QUANTITIES)
             bias = " | ".join(_fmt(s.bias(q)) for q in QUANTITIES)
-            lines.append(f"| {m.name} | {rmse} | {bias} | {s.location_rate:.0%} | {m.ms_per_fruit:.2f} |")
+            front = f"{_fmt(s.rmse('z_front_mm'))} / {_fmt(s.bias('z_front_mm'))}"
+            lines.append(f"| {m.name} | {rmse} | {bias} | {front} | {s.location_rate:.0%} | {m.ms_per_fruit:.2f} |")
         lines.append("")
     return "\n".join(lines) + "\n"

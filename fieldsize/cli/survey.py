@@ -54,8 +54,8 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
     for name, count in sorted(stats.flags.items()):
         table.add_row(f"flag {name}", str(count))
     table.add_row("frames / s", f"{stats.fps:.1f}")
-    per_frame = stats.ms_per_frame()
-    table.add_row("ms per frame", "  ".join(f"{k} {v:.1f}" for k, v in per_frame.items()))
+    for stage, ms in stats.ms_per_frame().items():
+        table.add_row(f"ms per frame: {stage}", f"{ms:.2f}")
     table.add_row("detections.csv", str(outputs.detections_csv))
     if outputs.recording is not None:
         table.add_row("recording", str(outputs.recording))
