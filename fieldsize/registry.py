@@ -75,7 +75,7 @@ def load_class(kind: str, name: str) -> PluginInfo:
     try:
         obj = ep.load()
     except Exception as exc:  # any import-time failure of third-party code is reported, not raised raw
-        raise PluginError(f"{kind[:-1]} plugin '{name}' ({ep.value}) failed to load: {type(exc).__name__}: {exc}")
+        raise PluginError(f"{kind[:-1]} plugin '{name}' ({ep.value}) failed to load: {type(exc).__name__}: {exc}") from None
     cls = _check_plugin(kind, name, obj)
     return PluginInfo(kind, name, ep.value, dist, version, cls=cls)
 

@@ -199,7 +199,7 @@ class _Record:
 
     def with_flags(self, mask: np.ndarray, flag: Flag) -> Any:
         """A copy with `flag` set where `mask` is true."""
-        flags = getattr(self, "flags").copy()
+        flags = self.flags.copy()
         flags[np.asarray(mask, dtype=bool)] |= int(flag)
         return replace(self, flags=flags)  # type: ignore[type-var]
 

@@ -1,7 +1,6 @@
 """The CLI as a user meets it: thin commands, one-line errors, non-zero exits, no tracebacks."""
 
 import json
-import shutil
 
 import numpy as np
 import pytest

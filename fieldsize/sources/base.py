@@ -10,7 +10,8 @@ from fieldsize.types import Frame
 
 
 class Source:
-    """Base class. Subclasses open resources in `__enter__`, release them in `__exit__`, yield in `frames()`.
+    """Base class. Subclasses acquire resources in `open()`, release them in `close()`, yield in `frames()`;
+    `with source:` calls the two.
 
     `info` describes the input for the manifest (kind, path, device, serial, stream intrinsics...).
     `timings_ms` accumulates time spent per internal stage (e.g. 'decode', 'align') for the benchmark.
@@ -31,10 +32,17 @@ class Source:
     def __iter__(self) -> Iterator[Frame]:
         return self.frames()
 
+    def open(self) -> None:
+        """Acquire the input (a file, a device). Must be safe to call when already open."""
+
+    def close(self) -> None:
+        """Release the input. Must be safe to call more than once."""
+
     def __enter__(self) -> Source:
+        self.open()
         return self
 
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
-        return None
+        self.close()

@@ -15,7 +15,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
 import cv2
@@ -421,15 +420,6 @@ class RecordingSource(Source):
         self._sensors = []
         self._builder = None
 
-    def __enter__(self) -> RecordingSource:
-        self.open()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
     def frames(self) -> Iterator[Frame]:
         opened_here = not self.is_open
         self.open()
@@ -559,15 +549,6 @@ class LiveSource(Source):
         if self._pipeline is not None:
             self._pipeline.stop()
             self._pipeline = None
-
-    def __enter__(self) -> LiveSource:
-        self.open()
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
 
     def frames(self) -> Iterator[Frame]:
         opened_here = self._pipeline is None
