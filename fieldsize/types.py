@@ -270,6 +270,8 @@ class DepthSamples(_Record):
     `depth_mm` is the distance along z to the sampled surface (NaN when none). `pixel` is the colour
     pixel the depth stands for (u, v); sizers deproject it for X and Y. `region` optionally holds the
     pixels the sampler kept (full-frame bool masks) so sizers and the recording can reuse them.
+    A sampler that fits a shape model may also give the fruit's centre (`center_mm`, (N, 3), colour
+    camera frame) and radius (`radius_mm`); NaN rows where it could not.
     """
 
     depth_mm: np.ndarray
@@ -277,8 +279,12 @@ class DepthSamples(_Record):
     pixel: np.ndarray
     flags: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     region: np.ndarray | None = None
+    center_mm: np.ndarray | None = None
+    radius_mm: np.ndarray | None = None
 
-    _row_fields: ClassVar[tuple[str, ...]] = ("depth_mm", "valid_fraction", "pixel", "flags", "region")
+    _row_fields: ClassVar[tuple[str, ...]] = (
+        "depth_mm", "valid_fraction", "pixel", "flags", "region", "center_mm", "radius_mm"
+    )
 
     def __post_init__(self) -> None:
         depth = np.asarray(self.depth_mm, dtype=np.float64).reshape(-1)
@@ -295,6 +301,14 @@ class DepthSamples(_Record):
             if region.ndim != 3 or region.shape[0] != n:
                 raise ValueError(f"depth_samples.region: expected shape ({n}, H, W), got {region.shape}")
             object.__setattr__(self, "region", region)
+        if self.center_mm is not None:
+            center = np.asarray(self.center_mm, dtype=np.float64)
+            _check("depth_samples.center_mm", center, (n, 3))
+            object.__setattr__(self, "center_mm", center)
+        if self.radius_mm is not None:
+            radius = np.asarray(self.radius_mm, dtype=np.float64).reshape(-1)
+            _check("depth_samples.radius_mm", radius, (None,), n)
+            object.__setattr__(self, "radius_mm", radius)
 
     @classmethod
     def empty(cls) -> DepthSamples:
@@ -309,8 +323,9 @@ class Measurements(_Record):
     height_mm: np.ndarray
     width_mm: np.ndarray
     flags: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    mass_g: np.ndarray | None = None  # set by the profile's mass model after sizing
 
-    _row_fields: ClassVar[tuple[str, ...]] = ("center_mm", "height_mm", "width_mm", "flags")
+    _row_fields: ClassVar[tuple[str, ...]] = ("center_mm", "height_mm", "width_mm", "flags", "mass_g")
 
     def __post_init__(self) -> None:
         center = np.asarray(self.center_mm, dtype=np.float64).reshape(-1, 3)
@@ -322,6 +337,10 @@ class Measurements(_Record):
         object.__setattr__(self, "flags", flags if flags.size or not n else np.zeros(n, np.int64))
         for name in ("height_mm", "width_mm", "flags"):
             _check(f"measurements.{name}", getattr(self, name), (None,), n)
+        if self.mass_g is not None:
+            mass = np.asarray(self.mass_g, dtype=np.float64).reshape(-1)
+            _check("measurements.mass_g", mass, (None,), n)
+            object.__setattr__(self, "mass_g", mass)
 
     @classmethod
     def empty(cls) -> Measurements:
