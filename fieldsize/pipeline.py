@@ -25,6 +25,7 @@ class SurveyStats:
     sized: int = 0
     heights_mm: list[float] = field(default_factory=list)
     widths_mm: list[float] = field(default_factory=list)
+    masses_g: list[float] = field(default_factory=list)
     classes: dict[str, int] = field(default_factory=dict)
     flags: dict[str, int] = field(default_factory=dict)
     stage_ms: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
@@ -40,6 +41,8 @@ class SurveyStats:
         self.sized += int(ok.sum())
         self.heights_mm.extend(m.height_mm[ok].tolist())
         self.widths_mm.extend(m.width_mm[ok].tolist())
+        if m.mass_g is not None:
+            self.masses_g.extend(m.mass_g[ok].tolist())
         for name in result.detections.class_name:
             self.classes[str(name)] = self.classes.get(str(name), 0) + 1
         for value in result.flags:
@@ -70,6 +73,7 @@ class SurveyStats:
             "sized": self.sized,
             "height_mm": stats(self.heights_mm),
             "width_mm": stats(self.widths_mm),
+            "mass_g": stats(self.masses_g) if self.masses_g else None,
             "classes": self.classes,
             "flags": self.flags,
             "frames_per_s": None if math.isnan(self.fps) else round(self.fps, 2),
@@ -87,11 +91,13 @@ def run(
     on_frame: Callable[[FrameResult, SurveyStats], None] | None = None,
     max_frames: int | None = None,
     stats: SurveyStats | None = None,
+    mass_model: Any = None,
 ) -> SurveyStats:
     """Measure every frame and hand each result to every sink as soon as it is done.
 
     `source_timings` is the source's running total of decode/align time, read after each frame. The
     stats object is updated in place, so a caller that catches an exception still has the counts.
+    `mass_model` (a fieldsize.mass.MassModel) adds each fruit's mass after sizing.
     """
     stats = stats if stats is not None else SurveyStats()
     seen_source = dict(source_timings or {})
@@ -115,6 +121,8 @@ def run(
         samples = sampler.sample(frame, detections)
         t2 = time.perf_counter()
         measurements = sizer.size(frame, detections, samples)
+        if mass_model is not None:
+            measurements = mass_model.apply(measurements)
         t3 = time.perf_counter()
         timings = {"detect": (t1 - t0) * 1e3, "sample": (t2 - t1) * 1e3, "size": (t3 - t2) * 1e3}
         result = FrameResult(frame, detections, samples, measurements, timings)

@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from fieldsize import registry
 from fieldsize.errors import ConfigError
+from fieldsize.mass import MassModel
 
 PROFILE_PATH_ENV = "FIELDSIZE_PROFILE_PATH"
 DEFAULT_PROFILE = "tomato-d435"
@@ -41,6 +42,7 @@ class Profile(BaseModel):
     detector: PluginRef
     sampler: PluginRef
     sizer: PluginRef
+    mass: MassModel | None = Field(None, description="Allometric mass model; adds the mass_g column.")
     recording: RecordingOptions = Field(default_factory=RecordingOptions)
 
 

@@ -109,7 +109,9 @@ def survey(
                 )
             sinks.append(manifest)
             try:
-                run(source, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats)
+                run(
+                    source, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats, prof.mass
+                )
                 check_measured(stats, input_spec)
             except FieldsizeError as exc:
                 finish_quietly(manifest, stats, f"failed: {exc}")

@@ -22,3 +22,7 @@ recording:
   rerun: true
   jpeg_quality: 85
   depth: true
+# Mass from height and width: a spheroid of density 1 g/cm^3 has M = (pi/6) L W^2 = 0.52 L W^2 (g, cm).
+mass:
+  k: 0.52
+  length: height

@@ -49,6 +49,9 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
             table.add_row(f"{label} mean / SD", f"{a.mean():.1f} / {sd:.1f}")
         else:
             table.add_row(f"{label} mean / SD", "-")
+    if stats.masses_g:
+        a = np.asarray(stats.masses_g)
+        table.add_row("mass g mean / SD", f"{a.mean():.0f} / {a.std(ddof=1) if a.size > 1 else 0.0:.0f}")
     for name, count in sorted(stats.classes.items()):
         table.add_row(f"class {name}", str(count))
     for name, count in sorted(stats.flags.items()):
