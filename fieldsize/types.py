@@ -7,6 +7,7 @@ millimetres for every measurement a user sees. Camera frame: x right, y down, z 
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, ClassVar
 
@@ -255,11 +256,11 @@ class Detections(_Record):
     def box_slices(self, i: int, shape: tuple[int, int]) -> tuple[slice, slice]:
         """Row and column slices of box i, clipped to an image of `shape` (at least one pixel)."""
         h, w = shape
-        x1, y1, x2, y2 = self.xyxy[i]
-        c0 = int(np.clip(np.floor(x1), 0, w - 1))
-        r0 = int(np.clip(np.floor(y1), 0, h - 1))
-        c1 = int(np.clip(np.ceil(x2), c0 + 1, w))
-        r1 = int(np.clip(np.ceil(y2), r0 + 1, h))
+        x1, y1, x2, y2 = (float(v) for v in self.xyxy[i])
+        c0 = min(max(math.floor(x1), 0), w - 1)
+        r0 = min(max(math.floor(y1), 0), h - 1)
+        c1 = min(max(math.ceil(x2), c0 + 1), w)
+        r1 = min(max(math.ceil(y2), r0 + 1), h)
         return slice(r0, r1), slice(c0, c1)
 
 
@@ -271,7 +272,9 @@ class DepthSamples(_Record):
     pixel the depth stands for (u, v); sizers deproject it for X and Y. `region` optionally holds the
     pixels the sampler kept (full-frame bool masks) so sizers and the recording can reuse them.
     A sampler that fits a shape model may also give the fruit's centre (`center_mm`, (N, 3), colour
-    camera frame) and radius (`radius_mm`); NaN rows where it could not.
+    camera frame) and radius (`radius_mm`); NaN rows where it could not. `silhouette_xyxy` is the
+    whole fruit's box (pixel-edge coordinates) when the sampler completed an outline partly hidden
+    by something nearer, so that a sizer need not do that again.
     """
 
     depth_mm: np.ndarray
@@ -281,9 +284,10 @@ class DepthSamples(_Record):
     region: np.ndarray | None = None
     center_mm: np.ndarray | None = None
     radius_mm: np.ndarray | None = None
+    silhouette_xyxy: np.ndarray | None = None
 
     _row_fields: ClassVar[tuple[str, ...]] = (
-        "depth_mm", "valid_fraction", "pixel", "flags", "region", "center_mm", "radius_mm"
+        "depth_mm", "valid_fraction", "pixel", "flags", "region", "center_mm", "radius_mm", "silhouette_xyxy"
     )
 
     def __post_init__(self) -> None:
@@ -309,6 +313,10 @@ class DepthSamples(_Record):
             radius = np.asarray(self.radius_mm, dtype=np.float64).reshape(-1)
             _check("depth_samples.radius_mm", radius, (None,), n)
             object.__setattr__(self, "radius_mm", radius)
+        if self.silhouette_xyxy is not None:
+            boxes = np.asarray(self.silhouette_xyxy, dtype=np.float64)
+            _check("depth_samples.silhouette_xyxy", boxes, (n, 4))
+            object.__setattr__(self, "silhouette_xyxy", boxes)
 
     @classmethod
     def empty(cls) -> DepthSamples:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldsize.types import CameraIntrinsics
+from fieldsize.types import CameraIntrinsics, Detections, Frame
 
 
 def pixel_rays(intr: CameraIntrinsics, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -74,3 +74,99 @@ def lateral_frame(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ex /= np.linalg.norm(ex)
     ey = np.cross(direction, ex)
     return ex, ey
+
+
+@dataclass(frozen=True)
+class CompletedSilhouettes:
+    """Boxes (pixel-edge coordinates) of each fruit's whole silhouette, and which were partly hidden."""
+
+    xyxy: np.ndarray  # (N, 4)
+    occluded: np.ndarray  # (N,) bool: part of the outline was hidden (nearer object or image border)
+    completed: np.ndarray  # (N,) bool: the hidden part was filled in from an ellipse through the rest
+
+
+def _outline_is_true_edge(
+    depth: np.ndarray, mm_per_unit: float, contour: np.ndarray, centroid: np.ndarray, fruit_mm: float,
+    tol_mm: float, step_px: float,
+) -> np.ndarray:
+    """For each outline point: is it where the fruit really ends (not where something hides it)?
+
+    Just outside a true edge lies something farther away, or no depth at all (the stereo shadow); just
+    outside a hidden edge lies something nearer (a leaf, another fruit) or the image border.
+    """
+    h, w = depth.shape
+    p = contour.astype(np.float64)
+    normal = p - centroid
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
+    outside = np.rint(p + step_px * normal).astype(np.intp)
+    on_border = (p[:, 0] <= 0) | (p[:, 1] <= 0) | (p[:, 0] >= w - 1) | (p[:, 1] >= h - 1)
+    ox = np.clip(outside[:, 0], 0, w - 1)
+    oy = np.clip(outside[:, 1], 0, h - 1)
+    beyond = depth[oy, ox] * mm_per_unit
+    nearer = (beyond > 0) & (beyond < fruit_mm - tol_mm)
+    return ~(on_border | nearer)
+
+
+def complete_silhouettes(
+    frame: Frame,
+    detections: Detections,
+    min_true_fraction: float = 0.9,
+    min_fit_points: int = 12,
+    step_px: float = 3.0,
+) -> CompletedSilhouettes:
+    """Whole-fruit boxes from masks whose outline may be partly hidden by nearer things or the border.
+
+    A fully visible outline keeps the mask's box. Otherwise an ellipse is fitted to the outline points
+    that are true edges, and its box (never smaller than the visible one) stands for the whole fruit.
+    Without masks the detector's boxes are returned unchanged.
+    """
+    import cv2
+
+    depth, mm_per_unit, focal_px = frame.depth, frame.depth_mm_per_unit, frame.intrinsics.fx
+    xyxy = detections.xyxy.copy()
+    n = len(detections)
+    occluded = np.zeros(n, bool)
+    completed = np.zeros(n, bool)
+    if detections.mask is None:
+        return CompletedSilhouettes(xyxy, occluded, completed)
+    for i in range(n):
+        rows, cols = detections.box_slices(i, depth.shape)
+        mask = detections.mask[i][rows, cols]
+        if not mask.any():
+            continue
+        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        contour = max(contours, key=len).reshape(-1, 2) + [cols.start, rows.start]
+        inside = depth[rows, cols][mask]
+        inside = inside[inside > 0]
+        if inside.size == 0 or len(contour) < min_fit_points:
+            continue
+        fruit_mm = float(np.median(inside)) * mm_per_unit
+        radius_mm = fruit_mm * (xyxy[i, 2] - xyxy[i, 0]) / 2 / focal_px
+        # The fruit's own surface lies within about a third of a radius in front of its median depth;
+        # anything nearer than that just outside the outline is in front of the fruit.
+        tol_mm = max(5.0, 0.3 * radius_mm)
+        centroid = contour.mean(axis=0)
+        true_edge = _outline_is_true_edge(depth, mm_per_unit, contour, centroid, fruit_mm, tol_mm, step_px)
+        if true_edge.mean() >= min_true_fraction:
+            continue
+        occluded[i] = True
+        points = contour[true_edge].astype(np.float32)
+        if len(points) < min_fit_points:
+            continue
+        (cx, cy), (d1, d2), angle = cv2.fitEllipseDirect(points)
+        if not (np.isfinite([cx, cy, d1, d2]).all() and d1 > 0 and d2 > 0):
+            continue
+        t = np.deg2rad(angle)
+        ex = np.sqrt((d1 / 2 * np.cos(t)) ** 2 + (d2 / 2 * np.sin(t)) ** 2)
+        ey = np.sqrt((d1 / 2 * np.sin(t)) ** 2 + (d2 / 2 * np.cos(t)) ** 2)
+        # Contour points are pixel centres; the outline's edge is half a pixel beyond them.
+        box = np.array([cx - ex, cy - ey, cx + ex + 1, cy + ey + 1])
+        visible = xyxy[i]
+        grown = np.array([min(box[0], visible[0]), min(box[1], visible[1]),
+                          max(box[2], visible[2]), max(box[3], visible[3])])
+        if (grown[2] - grown[0]) > 2.5 * (visible[2] - visible[0]) + 4 or \
+           (grown[3] - grown[1]) > 2.5 * (visible[3] - visible[1]) + 4:
+            continue  # an ellipse through a short arc: not trustworthy
+        xyxy[i] = grown
+        completed[i] = True
+    return CompletedSilhouettes(xyxy, occluded, completed)

@@ -23,7 +23,7 @@ from fieldsize.geometry import deproject
 from fieldsize.protocols import PluginConfig
 from fieldsize.types import DepthSamples, Detections, Flag, Frame
 from fieldsize_builtin._common import box_center_pixel
-from fieldsize_builtin._spheroid import lateral_frame, silhouette
+from fieldsize_builtin._spheroid import complete_silhouettes, lateral_frame, silhouette
 
 
 class SpheroidCap:
@@ -71,12 +71,13 @@ class SpheroidCap:
         if n == 0:
             return DepthSamples.empty()
         cfg = self.config
-        sil = silhouette(frame.intrinsics, detections.xyxy)
+        whole = complete_silhouettes(frame, detections)
+        sil = silhouette(frame.intrinsics, whole.xyxy)
         depth_mm = np.full(n, np.nan)
         center = np.full((n, 3), np.nan)
         radius = np.full(n, np.nan)
         fill = np.zeros(n)
-        flags = np.zeros(n, np.int64)
+        flags = np.where(whole.occluded, int(Flag.OCCLUDED), 0).astype(np.int64)
         region_out = np.zeros((n, *frame.shape), bool)
         for i in range(n):
             box = detections.box_slices(i, frame.shape)
@@ -115,5 +116,5 @@ class SpheroidCap:
             region_out[i][box] = valid
         return DepthSamples(
             depth_mm=depth_mm, valid_fraction=fill, pixel=box_center_pixel(detections), flags=flags,
-            region=region_out, center_mm=center, radius_mm=radius,
+            region=region_out, center_mm=center, radius_mm=radius, silhouette_xyxy=whole.xyxy,
         )

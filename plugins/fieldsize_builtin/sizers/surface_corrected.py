@@ -15,8 +15,8 @@ import numpy as np
 from pydantic import Field
 
 from fieldsize.protocols import PluginConfig
-from fieldsize.types import DepthSamples, Detections, Frame, Measurements
-from fieldsize_builtin._spheroid import centre_from_front, silhouette
+from fieldsize.types import DepthSamples, Detections, Flag, Frame, Measurements
+from fieldsize_builtin._spheroid import centre_from_front, complete_silhouettes, silhouette
 
 
 class SurfaceCorrected:
@@ -26,6 +26,11 @@ class SurfaceCorrected:
         use_sampler_centre: bool = Field(
             True, description="Use the centre a sampler fitted (center_mm) when it gives one."
         )
+        complete_occluded: bool = Field(
+            True,
+            description="Where a nearer object or the image border hides part of a masked fruit's outline, "
+            "size the ellipse through its visible true edges (flagged occluded).",
+        )
 
     def __init__(self, config: Config) -> None:
         self.config = config
@@ -34,7 +39,16 @@ class SurfaceCorrected:
         n = len(detections)
         if n == 0:
             return Measurements.empty()
-        sil = silhouette(frame.intrinsics, detections.xyxy)
+        flags = np.zeros(n, np.int64)
+        xyxy = detections.xyxy
+        if self.config.complete_occluded:
+            if samples.silhouette_xyxy is not None:
+                xyxy = samples.silhouette_xyxy  # the sampler completed the outlines (and flagged them)
+            else:
+                whole = complete_silhouettes(frame, detections)
+                xyxy = whole.xyxy
+                flags[whole.occluded] |= Flag.OCCLUDED
+        sil = silhouette(frame.intrinsics, xyxy)
         distance = centre_from_front(samples.depth_mm, sil)
         if self.config.use_sampler_centre and samples.center_mm is not None:
             fitted = np.linalg.norm(samples.center_mm, axis=1)
@@ -44,4 +58,5 @@ class SurfaceCorrected:
             center_mm=sil.direction * distance[:, None],
             height_mm=2 * semi_h,
             width_mm=2 * semi_w,
+            flags=flags,
         )
