@@ -48,7 +48,11 @@ def silhouette(intr: CameraIntrinsics, xyxy: np.ndarray) -> Silhouette:
     uc, vc = (x1 + x2) / 2, (y1 + y2) / 2
     left, right = pixel_rays(intr, x1, vc), pixel_rays(intr, x2, vc)
     top, bottom = pixel_rays(intr, uc, y1), pixel_rays(intr, uc, y2)
-    centre = pixel_rays(intr, uc, vc)
+    # The centre is on the bisector of the edge rays, not on the ray through the box's middle pixel:
+    # off the axis perspective stretches the far side of the silhouette more than the near side.
+    u_mid = intr.cx + intr.fx * np.tan((np.arctan((x1 - intr.cx) / intr.fx) + np.arctan((x2 - intr.cx) / intr.fx)) / 2)
+    v_mid = intr.cy + intr.fy * np.tan((np.arctan((y1 - intr.cy) / intr.fy) + np.arctan((y2 - intr.cy) / intr.fy)) / 2)
+    centre = pixel_rays(intr, u_mid, v_mid)
 
     def half_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)) / 2
