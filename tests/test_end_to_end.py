@@ -54,6 +54,13 @@ def test_lab_accuracy_of_the_default_profile(lab_run):
     assert score.rmse("x_mm") < 10.0 and score.rmse("y_mm") < 10.0
 
 
+def test_mass_column_follows_the_profile_model(lab_run):
+    _, outputs, _ = lab_run
+    rows = read_detections_csv(outputs.detections_csv)
+    for r in rows:  # tomato-d435: M = 0.52 * L * W^2 (g, cm), L the height
+        assert r["mass_g"] == pytest.approx(0.52 * (r["height_mm"] / 10) * (r["width_mm"] / 10) ** 2, abs=0.1)
+
+
 def test_recording_reads_back_with_the_same_numbers(lab_run):
     stats, outputs, _ = lab_run
     summary = read_rrd_summary(outputs.recording)

@@ -125,6 +125,7 @@ def test_csv_columns_rounding_nan_and_flags(tmp_path: Path) -> None:
         "z_mm": "500.46",
         "height_mm": "54.32",
         "width_mm": "61.24",
+        "mass_g": "",  # no mass model in these results
         "depth_mm": "500.46",
         "depth_valid_fraction": "0.876",
         "flags": "edge_cut",

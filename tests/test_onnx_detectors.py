@@ -1,0 +1,378 @@
+"""The ONNX detectors: letterbox and NMS maths, decoding on tiny constant models built here, model errors,
+and the shared YOLOX-Nano and YOLOv8n (int8) on COCO fruit photos and in a survey."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import onnx
+import pytest
+from onnx import TensorProto, helper, numpy_helper
+
+from fieldsize import registry
+from fieldsize.errors import ConfigError
+from fieldsize.types import CameraIntrinsics, Flag, Frame
+from fieldsize_builtin.detectors import _onnx
+from fieldsize_builtin.detectors._onnx import Letterbox, letterbox, nms
+
+W, H = 640, 480
+NAMES = [f"n{i}" for i in range(80)]
+NAMES[46], NAMES[47], NAMES[49] = "banana", "apple", "orange"
+YOLOX_ROWS = 52 * 52 + 26 * 26 + 13 * 13  # grid cells of a 416x416 input at strides 8, 16, 32
+COCO = {"2149": "green apples", "2587": "banana", "3661": "bananas", "5600": "oranges", "6614": "apples"}
+
+
+def constant_model(path: Path, input_hw: tuple[int, int], outputs: dict[str, np.ndarray], **metadata: str) -> Path:
+    """An ONNX model with an image input [1, 3, h, w] whose outputs are the given constants."""
+    nodes = [helper.make_node("Constant", [], [name], value=numpy_helper.from_array(v)) for name, v in outputs.items()]
+    graph = helper.make_graph(
+        nodes,
+        "constant",
+        [helper.make_tensor_value_info("images", TensorProto.FLOAT, [1, 3, *input_hw])],
+        [helper.make_tensor_value_info(name, TensorProto.FLOAT, list(v.shape)) for name, v in outputs.items()],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    if metadata:
+        helper.set_model_props(model, metadata)
+    onnx.save(model, str(path))
+    return path
+
+
+def blank_frame(w: int = W, h: int = H, rgb: tuple[int, int, int] = (0, 0, 0)) -> Frame:
+    color = np.empty((h, w, 3), np.uint8)
+    color[:] = rgb
+    return Frame(0, 0.0, color, np.zeros((h, w), np.uint16), 0.001, CameraIntrinsics(w, h, 500.0, 500.0, w / 2, h / 2))
+
+
+def photo_frame(path: Path) -> Frame:
+    rgb = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
+    h, w = rgb.shape[:2]
+    return Frame(0, 0.0, rgb, np.zeros((h, w), np.uint16), 0.001, CameraIntrinsics(w, h, 500.0, 500.0, w / 2, h / 2))
+
+
+def yolox_row(stride: int, gx: int, gy: int) -> int:
+    """Output row of grid cell (gx, gy) at `stride` for a 416x416 input."""
+    offset = sum((416 // s) ** 2 for s in (8, 16, 32) if s < stride)
+    return offset + gy * (416 // stride) + gx
+
+
+# ---------------------------------------------------------------- tiny models
+
+
+@pytest.fixture(scope="module")
+def yolox_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A YOLOX-shaped output with six known cells (416x416 input; a 640x480 frame is scaled by 0.65)."""
+    out = np.zeros((1, YOLOX_ROWS, 85), np.float32)
+
+    def cell(stride: int, gx: int, gy: int, xy: tuple[float, float], size_px: float, obj: float, cls: int, p: float):
+        out[0, yolox_row(stride, gx, gy), :5] = [*xy, math.log(size_px / stride), math.log(size_px / stride), obj]
+        out[0, yolox_row(stride, gx, gy), 5 + cls] = p
+
+    cell(8, 10, 5, (0.5, 0.5), 40, 0.9, 47, 0.8)  # apple 0.72: centre (84, 44), input box (64, 24, 104, 64)
+    cell(8, 11, 5, (-0.4, 0.5), 40, 0.9, 47, 0.6)  # the same apple again, 0.54: NMS drops it
+    cell(16, 20, 10, (0.0, 0.0), 32, 0.8, 49, 0.85)  # orange 0.68: input box (304, 144, 336, 176)
+    cell(32, 4, 3, (0.5, 0.5), 32, 0.9, 46, 0.9)  # banana 0.81: input box (128, 96, 160, 128)
+    cell(32, 0, 0, (0.5, 0.5), 64, 0.95, 47, 0.9)  # apple 0.855 over the top-left corner: clipped, edge cut
+    cell(32, 5, 11, (0.5, 0.5), 32, 0.9, 47, 0.9)  # apple in the letterbox padding (input y 352-384): dropped
+    cell(16, 2, 2, (0.5, 0.5), 32, 0.3, 47, 0.5)  # apple 0.15: below the threshold
+    return constant_model(tmp_path_factory.mktemp("yolox") / "yolox.onnx", (416, 416), {"output": out})
+
+
+@pytest.fixture(scope="module")
+def yolo_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An Ultralytics-shaped output with four known boxes and class names in the metadata (640x640 input)."""
+    out = np.zeros((1, 84, 8400), np.float32)
+    for column, (box, cls, p) in enumerate(
+        [
+            ((150, 230, 100, 100), 47, 0.9),  # apple: input (100, 180, 200, 280), frame (100, 100, 200, 200)
+            ((152, 230, 100, 100), 47, 0.8),  # the same apple again: NMS drops it
+            ((400, 300, 60, 40), 49, 0.7),  # orange: input (370, 280, 430, 320), frame (370, 200, 430, 240)
+            ((500, 300, 40, 40), 46, 0.2),  # banana below the threshold
+        ]
+    ):
+        out[0, :4, column] = box
+        out[0, 4 + cls, column] = p
+    names = str(dict(enumerate(NAMES)))
+    return constant_model(tmp_path_factory.mktemp("yolo") / "yolo.onnx", (640, 640), {"output0": out}, names=names)
+
+
+def yolox(model: Path, **options):
+    return registry.load("detectors", "onnx-yolox", {"model": str(model), "class_names": NAMES, **options})
+
+
+def yolo(model: Path, **options):
+    return registry.load("detectors", "onnx-yolo", {"model": str(model), **options})
+
+
+# ---------------------------------------------------------------- letterbox and NMS
+
+
+def test_centred_letterbox_splits_the_padding_like_ultralytics():
+    image = np.random.default_rng(0).integers(0, 255, (427, 640, 3), np.uint8)
+    canvas, box = letterbox(image, (640, 640), center=True)
+    assert box == Letterbox(1.0, 0, 106)  # 213 rows of padding: 106 above, 107 below
+    np.testing.assert_array_equal(canvas[106:533], image)
+    assert (canvas[:106] == 114).all() and (canvas[533:] == 114).all()
+
+
+def test_top_left_letterbox_scales_and_pads_right_and_bottom():
+    image = np.full((480, 640, 3), 7, np.uint8)
+    canvas, box = letterbox(image, (416, 416), center=False)
+    assert box == Letterbox(0.65, 0, 0)
+    assert (canvas[:312] == 7).all() and (canvas[312:] == 114).all()
+
+
+@pytest.mark.parametrize("center", [True, False])
+def test_a_box_maps_into_the_letterbox_and_back_exactly(center):
+    _, box = letterbox(np.zeros((480, 640, 3), np.uint8), (416, 416), center=center)
+    frame_box = np.array([[100.0, 37.5, 201.25, 480.0]])
+    expected = frame_box * 0.65 + ([0, 52, 0, 52] if center else 0)
+    np.testing.assert_allclose(box.to_input(frame_box), expected, atol=1e-12)
+    np.testing.assert_allclose(box.to_original(box.to_input(frame_box)), frame_box, rtol=0, atol=1e-12)
+
+
+def test_nms_drops_duplicates_within_a_class_only():
+    xyxy = np.array([[0, 0, 10, 10], [1, 0, 11, 10], [20, 20, 30, 30], [0, 0, 10, 10]], float)
+    scores = np.array([0.9, 0.8, 0.7, 0.6])
+    classes = np.array([0, 0, 0, 1])
+    assert nms(xyxy, scores, classes, 0.5).tolist() == [0, 2, 3]  # box 1 overlaps box 0 by IoU 0.82
+    assert nms(xyxy, scores, classes, 0.5, class_agnostic=True).tolist() == [0, 2]
+    assert nms(xyxy, scores, classes, 0.9).tolist() == [0, 1, 2, 3]
+    assert nms(xyxy, scores, classes, 0.5, max_detections=2).tolist() == [0, 2]
+
+
+def test_nms_keeps_what_opencv_keeps():
+    rng = np.random.default_rng(1)
+    xy, wh = rng.uniform(0, 100, (300, 2)), rng.uniform(5, 40, (300, 2))
+    scores = rng.uniform(0, 1, 300)
+    mine = nms(np.hstack([xy, xy + wh]), scores, np.zeros(300, np.int64), 0.5, class_agnostic=True)
+    theirs = cv2.dnn.NMSBoxes(np.hstack([xy, wh]).tolist(), scores.tolist(), 0.0, 0.5)
+    assert 40 < len(mine) < 300
+    assert sorted(mine.tolist()) == sorted(np.asarray(theirs).ravel().tolist())
+
+
+# ---------------------------------------------------------------- decoding on known values
+
+
+def test_yolox_decodes_grid_cells_into_frame_boxes(yolox_model):
+    det = yolox(yolox_model).detect(blank_frame())
+    s = 0.65
+    assert det.class_name.tolist() == ["apple", "banana", "apple", "orange"]
+    np.testing.assert_allclose(det.confidence, [0.855, 0.81, 0.72, 0.68], atol=1e-6)
+    np.testing.assert_allclose(
+        det.xyxy,
+        [
+            [0, 0, 48 / s, 48 / s],
+            [128 / s, 96 / s, 160 / s, 128 / s],
+            [64 / s, 24 / s, 104 / s, 64 / s],
+            [304 / s, 144 / s, 336 / s, 176 / s],
+        ],
+        atol=1e-4,
+    )
+    assert det.flags.tolist() == [int(Flag.EDGE_CUT), 0, 0, 0]
+    assert det.mask is None
+
+
+def test_yolox_class_filter_by_name_or_id(yolox_model):
+    by_name = yolox(yolox_model, classes=["apple", "orange"]).detect(blank_frame())
+    by_id = yolox(yolox_model, classes=[47, 49]).detect(blank_frame())
+    assert by_name.class_name.tolist() == by_id.class_name.tolist() == ["apple", "apple", "orange"]
+    np.testing.assert_array_equal(by_name.xyxy, by_id.xyxy)
+    assert yolox(yolox_model, classes=["orange"]).detect(blank_frame()).class_id.tolist() == [49]
+
+
+def test_yolox_thresholds_and_limits(yolox_model):
+    assert len(yolox(yolox_model, confidence_threshold=0.8).detect(blank_frame())) == 2
+    assert len(yolox(yolox_model, confidence_threshold=0.1).detect(blank_frame())) == 5  # the 0.15 apple too
+    assert len(yolox(yolox_model, iou_threshold=0.97).detect(blank_frame())) == 5  # the duplicate (IoU 0.96) stays
+    assert len(yolox(yolox_model, max_detections=1).detect(blank_frame())) == 1
+
+
+def test_yolox_input_is_bgr_0_255_top_left_by_default(yolox_model):
+    blob, box = yolox(yolox_model)._preprocess(blank_frame(rgb=(200, 100, 50)).color)
+    assert blob.shape == (1, 3, 416, 416) and blob.dtype == np.float32 and box == Letterbox(0.65, 0, 0)
+    assert blob[0, :, 0, 0].tolist() == [50, 100, 200] and blob[0, :, 400, 0].tolist() == [114] * 3
+    blob, box = yolox(yolox_model, color_order="rgb", pixel_range="0-1", pad_position="center")._preprocess(
+        blank_frame(rgb=(200, 100, 50)).color
+    )
+    assert box == Letterbox(0.65, 0, 52)
+    np.testing.assert_allclose(blob[0, :, 60, 0], np.array([200, 100, 50]) / 255, rtol=1e-6)
+
+
+def test_yolo_decodes_boxes_with_metadata_names(yolo_model):
+    detector = yolo(yolo_model)
+    assert detector.class_names[47] == "apple" and len(detector.class_names) == 80
+    det = detector.detect(blank_frame())
+    assert det.class_name.tolist() == ["apple", "orange"]
+    np.testing.assert_allclose(det.confidence, [0.9, 0.7], atol=1e-6)
+    np.testing.assert_allclose(det.xyxy, [[100, 100, 200, 200], [370, 200, 430, 240]], atol=1e-4)
+    assert det.flags.tolist() == [0, 0]
+
+
+def test_yolo_input_is_rgb_unit_range_centred(yolo_model):
+    blob, box = yolo(yolo_model)._preprocess(blank_frame(rgb=(200, 100, 50)).color)
+    assert box == Letterbox(1.0, 0, 80)
+    np.testing.assert_allclose(blob[0, :, 80, 0], np.array([200, 100, 50]) / 255, rtol=1e-6)
+    np.testing.assert_allclose(blob[0, :, 79, 0], [114 / 255] * 3, rtol=1e-6)
+
+
+def test_profile_class_names_win_over_the_metadata(yolo_model, tmp_path):
+    names_file = tmp_path / "names.txt"
+    names_file.write_text("\n".join(f"fruit{i}" for i in range(80)) + "\n\n")
+    assert yolo(yolo_model, class_names_file=str(names_file)).detect(blank_frame()).class_name.tolist() == [
+        "fruit47",
+        "fruit49",
+    ]
+    listed = yolo(yolo_model, class_names=[f"c{i}" for i in range(80)], classes=["c49"])
+    assert listed.detect(blank_frame()).class_name.tolist() == ["c49"]
+
+
+def test_ultralytics_names_metadata_is_parsed_as_a_dict_literal():
+    assert _onnx.parse_ultralytics_names("{0: 'person', 1: 'bicycle', 2: \"it's\"}") == ["person", "bicycle", "it's"]
+    with pytest.raises(ConfigError, match="give class_names"):
+        _onnx.parse_ultralytics_names("{0: 'a', 2: 'c'}")
+
+
+# ---------------------------------------------------------------- errors
+
+
+def test_missing_model_is_a_config_error_naming_the_option():
+    with pytest.raises(ConfigError) as exc:
+        registry.load("detectors", "onnx-yolox", {"model": "nope.onnx"}, "detector.options")
+    message = str(exc.value)
+    assert message.startswith("detector.options.model: model file not found: ")
+    assert message.endswith(str(Path.cwd() / "nope.onnx")) and "\n" not in message
+
+
+def test_a_file_that_is_not_onnx_is_a_config_error(tmp_path):
+    bad = tmp_path / "weights.onnx"
+    bad.write_text("not a model")
+    with pytest.raises(ConfigError, match=r"^detector.options.model: .*weights.onnx is not a usable ONNX model"):
+        yolo(bad)
+
+
+def test_each_detector_rejects_the_others_layout(yolo_model, yolox_model):
+    with pytest.raises(ConfigError, match=r"\[1, 4\+classes, boxes\].*gives \[1, 3549, 85\].*use onnx-yolox"):
+        yolo(yolox_model)
+    expected = r"\[1, 8400, 5\+classes\] for a 640x640 input.*gives \[1, 84, 8400\].*use onnx-yolo\)"
+    with pytest.raises(ConfigError, match=expected):
+        registry.load("detectors", "onnx-yolox", {"model": str(yolo_model)})
+
+
+def test_a_model_with_two_outputs_is_rejected(tmp_path):
+    two = constant_model(
+        tmp_path / "seg.onnx",
+        (640, 640),
+        {"output0": np.zeros((1, 116, 8400), np.float32), "output1": np.zeros((1, 32, 160, 160), np.float32)},
+    )
+    with pytest.raises(ConfigError, match=r"one input and one output.*outputs \['output0', 'output1'\]"):
+        yolo(two)
+
+
+def test_a_dynamic_input_size_comes_from_the_options(tmp_path, yolox_model):
+    out = np.zeros((1, YOLOX_ROWS, 85), np.float32)
+    dynamic = constant_model(tmp_path / "dynamic.onnx", ("height", "width"), {"output": out})
+    with pytest.raises(ConfigError, match=r"^detector.options.input_size: .* is dynamic"):
+        yolox(dynamic)
+    assert yolox(dynamic, input_size=[416, 416]).model.input_hw == (416, 416)
+    with pytest.raises(ConfigError, match=r"^detector.options.input_size: the model's input is fixed at \[416, 416\]"):
+        yolox(yolox_model, input_size=[640, 640])
+    with pytest.raises(ConfigError, match=r"^detector.options.input_size: .*must be multiples of 32"):
+        yolox(dynamic, input_size=[400, 416])
+
+
+def test_class_name_and_filter_mistakes_are_config_errors(yolo_model, yolox_model):
+    with pytest.raises(ConfigError, match=r"^detector.options.classes: unknown class 'aple' \(did you mean 'apple'"):
+        yolo(yolo_model, classes=["aple"])
+    with pytest.raises(ConfigError, match=r"^detector.options.classes: class id 80 is out of range"):
+        yolo(yolo_model, classes=[80])
+    with pytest.raises(ConfigError, match=r"^detector.options.class_names: 3 class names for a model with 80 classes"):
+        yolox(yolox_model, class_names=["a", "b", "c"])
+    with pytest.raises(ConfigError, match="class_names or class_names_file, not both"):
+        yolox(yolox_model, class_names_file=str(yolox_model))
+
+
+def test_without_names_yolox_numbers_its_classes(yolox_model):
+    detector = registry.load("detectors", "onnx-yolox", {"model": str(yolox_model), "classes": ["class49"]})
+    assert detector.detect(blank_frame()).class_name.tolist() == ["class49"]
+
+
+def test_model_paths_expand_home_and_resolve_from_the_current_directory(yolo_model, monkeypatch, _isolated_home):
+    shutil.copy(yolo_model, _isolated_home / "home.onnx")
+    assert yolo(Path("~/home.onnx")).config.model == _isolated_home / "home.onnx"
+    monkeypatch.chdir(yolo_model.parent)
+    assert yolo(Path(yolo_model.name)).config.model == yolo_model
+
+
+def test_threads_reach_onnxruntime(yolo_model):
+    assert yolo(yolo_model, threads=2).model.session.get_session_options().intra_op_num_threads == 2
+
+
+def test_execution_providers(monkeypatch):
+    monkeypatch.setattr(_onnx, "_available_providers", lambda: ["CPUExecutionProvider"])
+    assert _onnx.execution_providers("auto") == ["CPUExecutionProvider"]
+    with pytest.raises(ConfigError, match="^detector.options.providers: CUDA was asked for"):
+        _onnx.execution_providers("cuda")
+    monkeypatch.setattr(_onnx, "_available_providers", lambda: ["CUDAExecutionProvider", "CPUExecutionProvider"])
+    assert _onnx.execution_providers("auto") == ["CUDAExecutionProvider", "CPUExecutionProvider"]
+    assert _onnx.execution_providers("cpu") == ["CPUExecutionProvider"]
+
+
+# ---------------------------------------------------------------- the shared COCO models
+
+
+@functools.cache
+def coco_detector(model: str, models: Path):
+    """The shared COCO models with the fruit class filter, built once per session."""
+    fruit = {"classes": ["apple", "orange"]}
+    if model == "yolox-nano":
+        folder = models / "yolox_nano"
+        options = {"model": str(folder / "yolox_nano.onnx"), "class_names_file": str(folder / "coco_classes.txt")}
+        return registry.load("detectors", "onnx-yolox", {**options, **fruit})
+    return yolo(models / "yolov8n_int8/yolov8n_int8.onnx", **fruit)
+
+
+@pytest.mark.parametrize("model", ["yolox-nano", "yolov8n-int8"])
+@pytest.mark.parametrize(
+    ("photo", "apples", "oranges"),
+    [("2149", (1, 4), (0, 0)), ("5600", (0, 0), (2, 5)), ("6614", (2, 4), (0, 0)), ("2587", (0, 0), (0, 0))],
+)
+def test_coco_fruit_photos(shared_data, model, photo, apples, oranges):
+    detector = coco_detector(model, shared_data / "models")
+    assert detector.class_names[47] == "apple" and detector.class_names[49] == "orange"
+    frame = photo_frame(shared_data / f"images/coco_val_fruit/00000000{photo}.jpg")
+    det = detector.detect(frame)
+    names = det.class_name.tolist()
+    assert apples[0] <= names.count("apple") <= apples[1], (COCO[photo], names)
+    assert oranges[0] <= names.count("orange") <= oranges[1], (COCO[photo], names)
+    assert set(names) <= {"apple", "orange"}
+    h, w = frame.shape
+    assert (det.xyxy >= 0).all() and (det.xyxy[:, [0, 2]] <= w).all() and (det.xyxy[:, [1, 3]] <= h).all()
+    assert (det.wh >= 20).all() and (det.confidence >= 0.25).all()
+
+
+def test_yolov8n_reads_coco_names_from_its_metadata(shared_data):
+    detector = yolo(shared_data / "models/yolov8n_int8/yolov8n_int8.onnx")
+    assert len(detector.class_names) == 80 and detector.class_names[47] == "apple"
+    names = detector.detect(photo_frame(shared_data / "images/coco_val_fruit/000000003661.jpg")).class_name.tolist()
+    assert "banana" in names
+
+
+def test_survey_with_the_yolox_profile(shared_data, lab_recording, tmp_path, monkeypatch):
+    from fieldsize.survey import survey
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])  # the profile's model path is relative to the repository
+    stats, outputs = survey(str(lab_recording), "apple-d435-yolox", tmp_path / "run")
+    assert stats.frames == 6
+    assert set(stats.classes) <= {"apple", "orange"} and stats.detections >= 5 * stats.frames  # the lab holds 7 fruit
+    assert stats.sized >= stats.detections - stats.frames
+    plugins = json.loads(outputs.manifest.read_text())["plugins"]
+    assert plugins["detector"]["name"] == "onnx-yolox"
+    assert plugins["detector"]["options"]["model"] == str(shared_data.resolve() / "models/yolox_nano/yolox_nano.onnx")
