@@ -6,7 +6,7 @@ detector:
   options:
     class_name: tomato
     ranges:
-      - {hue_deg: [330, 40], saturation: [0.4, 1.0], value: [0.15, 1.0]}
+      - {hue_deg: [330, 60], saturation: [0.4, 1.0], value: [0.15, 1.0]}   # red (ripe) to yellow-orange (breaker)
     open_px: 3
     close_px: 7
     min_area_px: 150

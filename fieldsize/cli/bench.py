@@ -9,7 +9,7 @@ from typing import Annotated
 
 import typer
 
-from fieldsize.cli.edge import console, handle_errors
+from fieldsize.cli.edge import console, err_console, handle_errors
 from fieldsize.profile import DEFAULT_PROFILE
 
 app = typer.Typer(help="Benchmarks: speed and accuracy (results go to docs/benchmarks/).", no_args_is_help=True)
@@ -42,28 +42,41 @@ def speed(
 @app.command("accuracy")
 @handle_errors
 def accuracy(
-    scenario: Annotated[list[str], typer.Option("--scenario", "-s", help="Synthetic scenario(s) to score.")] = ["lab"],  # noqa: B006
-    seeds: Annotated[list[int], typer.Option("--seed", help="Scene seeds (one recording each).")] = [0, 1, 2],  # noqa: B006
+    scenario: Annotated[
+        list[str] | None, typer.Option("--scenario", "-s", help="Synthetic scenario(s) (default: lab, field, row).")
+    ] = None,
+    seeds: Annotated[list[int] | None, typer.Option("--seed", help="Scene seeds, one recording each.")] = None,
     frames: Annotated[int | None, typer.Option("--frames", "-n", min=1, help="Frames per recording.")] = None,
     method: Annotated[
-        list[str] | None, typer.Option("--method", "-m", help="SAMPLER+SIZER, repeatable (default: the built-in set).")
+        list[str] | None,
+        typer.Option("--method", "-m", help="SAMPLER+SIZER, repeatable (default: every sampler x sizer)."),
     ] = None,
+    profile: Annotated[str, typer.Option("--profile", "-p", help="Profile whose detector all methods share.")] = DEFAULT_PROFILE,
     write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
 ) -> None:
     """RMSE and bias of X, Y, Z, height and width per method, location rate and ms per fruit."""
-    from fieldsize.bench.accuracy import DEFAULT_METHODS, markdown, run_accuracy
+    from fieldsize.bench.accuracy import DEFAULT_SCENARIOS, markdown, run_accuracy
     from fieldsize.errors import ConfigError
+    from fieldsize.synth import SCENARIOS
 
-    pairs = list(DEFAULT_METHODS)
+    names = scenario or list(DEFAULT_SCENARIOS)
+    unknown = [s for s in names if s not in SCENARIOS]
+    if unknown:
+        raise ConfigError(f"unknown scenario {', '.join(unknown)}; scenarios: {', '.join(SCENARIOS)}")
+    plan = {}
+    for name in names:
+        default_frames, default_seeds = DEFAULT_SCENARIOS.get(name, (None, (0,)))
+        plan[name] = (frames or default_frames, tuple(seeds) if seeds else default_seeds)
+    pairs = None
     if method:
         pairs = []
         for m in method:
             if "+" not in m:
                 raise ConfigError(f"--method '{m}': expected SAMPLER+SIZER, e.g. kmeans-planar+depth-contour")
-            s, z = m.split("+", 1)
-            pairs.append((s, z))
-    results = run_accuracy(scenario, seeds, frames, pairs)
-    report = markdown(results, _command_line())
+            sampler_name, sizer_name = m.split("+", 1)
+            pairs.append((sampler_name, sizer_name))
+    results, skipped = run_accuracy(plan, pairs, profile, progress=lambda what: err_console.print(f"scoring {what} ..."))
+    report = markdown(results, skipped, _command_line(), profile)
     typer.echo(report)
     if write is not None:
         write.parent.mkdir(parents=True, exist_ok=True)
