@@ -1,4 +1,4 @@
-"""Helpers the built-in plugins share: a fast 1-D k-means, box centres and regions, thin-lens results.
+"""Helpers the built-in plugins share: 1-D k-means, box centres and regions, thin-lens results, moment ellipse.
 
 Pixel conventions. Detection boxes use pixel-edge coordinates: a box covering columns c0..c1 is
 x1 = c0, x2 = c1 + 1, so `x2 - x1` is the width in pixels and `Detections.box_slices` selects exactly
@@ -8,8 +8,10 @@ coordinates, so a box's centre in intrinsics coordinates is its edge-coordinate 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from fieldsize.geometry import deproject, thin_lens_size
@@ -164,4 +166,63 @@ def thin_lens_measurements(
         height_mm=thin_lens_size(z, size_px[:, 1], intr.fy),
         width_mm=thin_lens_size(z, size_px[:, 0], intr.fx),
         flags=np.zeros(z.shape[0], np.int64) if flags is None else flags,
+    )
+
+
+@dataclass(frozen=True)
+class MomentEllipse:
+    """The ellipse with a region's area, centroid and second moments (seed 002, its reference [42]).
+
+    Coordinates are those of the mask it was fitted to, pixel centres at integers. `angle_rad` is the
+    major axis's direction from +x towards +y (image down), in [-pi/2, pi/2].
+    """
+
+    center: tuple[float, float]  # (x, y)
+    semi_major: float
+    semi_minor: float
+    angle_rad: float
+    area_px: int
+
+    @property
+    def eccentricity(self) -> float:
+        return math.sqrt(max(0.0, 1.0 - (self.semi_minor / self.semi_major) ** 2)) if self.semi_major else 0.0
+
+    @property
+    def area_ratio(self) -> float:
+        """Region area over ellipse area: 1 for an ellipse, lower for any other shape (seed 002 eq. 1)."""
+        ellipse_area = math.pi * self.semi_major * self.semi_minor
+        return self.area_px / ellipse_area if ellipse_area > 0 else 0.0
+
+    @property
+    def box_size(self) -> tuple[float, float]:
+        """Width and height of the ellipse's axis-aligned bounding box."""
+        a, b = self.semi_major, self.semi_minor
+        c, s = math.cos(self.angle_rad), math.sin(self.angle_rad)
+        return 2.0 * math.hypot(a * c, b * s), 2.0 * math.hypot(a * s, b * c)
+
+
+def moment_ellipse(mask: np.ndarray) -> MomentEllipse | None:
+    """Fit the moment ellipse to a boolean mask (None when it is empty).
+
+    A solid ellipse with semi-axes a >= b has second central moments a^2/4 and b^2/4 along its axes,
+    so a and b are twice the square roots of the eigenvalues of the region's covariance. Each pixel is
+    a unit square rather than a point: its own variance, 1/12 per axis, is added (as MATLAB's regionprops
+    does), which makes a rasterised ellipse's fitted axes match the drawn ones.
+    """
+    m = cv2.moments(mask.view(np.uint8), binaryImage=True)
+    n = m["m00"]
+    if n == 0:
+        return None
+    xx = m["mu20"] / n + 1.0 / 12.0
+    yy = m["mu02"] / n + 1.0 / 12.0
+    xy = m["mu11"] / n
+    spread = math.hypot((xx - yy) / 2.0, xy)
+    major = (xx + yy) / 2.0 + spread
+    minor = max(0.0, (xx + yy) / 2.0 - spread)
+    return MomentEllipse(
+        center=(m["m10"] / n, m["m01"] / n),
+        semi_major=2.0 * math.sqrt(major),
+        semi_minor=2.0 * math.sqrt(minor),
+        angle_rad=0.5 * math.atan2(2.0 * xy, xx - yy),
+        area_px=round(n),
     )

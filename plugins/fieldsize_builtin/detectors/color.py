@@ -1,15 +1,17 @@
-"""Colour-threshold fruit detector (seeds 002 section 2.6, 003 method 2).
+"""Colour-threshold fruit detector (seeds 002 sections 2.6-2.8, 003 method 2).
 
 Pixels whose HSV colour falls in a ripe-fruit range (red/orange for tomatoes by default) are candidates;
 optionally Otsu's threshold on L* over the candidates and their surroundings keeps the brighter,
-fruit-like class (seed 002). Opening removes specks, closing bridges small gaps, connected components
-within an area window become detections. Each detection's mask is its component with holes filled (a
-specular highlight is unsaturated and would otherwise be a hole). Confidence is the solidity of that
-mask (area / convex hull area): about 1 for a whole round fruit, lower for merged or ragged blobs.
-Touching fruit are not split.
+fruit-like class, and fixed a*/b* intervals then drop leaf and branch colours (seed 002). Opening
+removes specks, closing bridges small gaps, connected components within an area window become
+detections. Each detection's mask is its component with holes filled (a specular highlight is
+unsaturated and would otherwise be a hole), every hole by default, or only those under
+`fill_holes_px` (seed 002: 300 px). Confidence is the solidity of that mask (area / convex hull area):
+about 1 for a whole round fruit, lower for merged or ragged blobs. Touching fruit are not split.
 
-Each step is one method so that later shape tests (seed 002's stalk filter and ellipse criteria) can be
-added between `_components` and the detections.
+Seed 002's shape steps are options, off by default: the 1-D stalk filter (`stalk_filter`) before the
+components, and the four moment-ellipse tests after them. Fruit that fail the tests are kept and
+flagged shape_rejected; a sizer can refit the same ellipse from the detection's mask.
 """
 
 from __future__ import annotations
@@ -25,10 +27,14 @@ from typing_extensions import Self
 
 from fieldsize.protocols import PluginConfig
 from fieldsize.types import Detections, Flag, Frame
+from fieldsize_builtin._common import moment_ellipse
 
 Degrees = Annotated[float, Field(ge=0.0, le=360.0)]
 Unit = Annotated[float, Field(ge=0.0, le=1.0)]
+LabChroma = Annotated[float, Field(ge=-128.0, le=127.0)]
+AreaPx = Annotated[int, Field(ge=1, le=10_000_000)]
 _OTSU_CONTEXT_PX = 31  # how far around the candidates Otsu looks for background, in full-frame pixels
+_DISK_1 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))  # a disk of radius 1: the 4-neighbour cross
 
 
 class ColorRange(PluginConfig):
@@ -59,11 +65,103 @@ class ColorRange(PluginConfig):
         return [(np.array([a, s[0], v[0]], np.uint8), np.array([b, s[1], v[1]], np.uint8)) for a, b in boxes]
 
 
+class EllipseTests(PluginConfig):
+    """Seed 002's criteria for a whole, un-occluded fruit, on the moment ellipse of its mask."""
+
+    area_px: tuple[AreaPx, AreaPx] = Field(
+        (1000, 8000),
+        description="Accepted mask area [low, high] in pixels (paper: 1000-8000 for mango at about 2 m with a "
+        "Kinect v2; scale with 1/distance^2): smaller patches are fragments, larger ones clusters.",
+    )
+    min_area_ratio: float = Field(
+        0.97,
+        ge=0.0,
+        le=1.0,
+        description="Least mask area / ellipse area, r = A / (pi a b) with semi-axes a, b (paper: 0.97); a leaf "
+        "cutting a chord or a neighbouring fruit lowers it.",
+    )
+    max_eccentricity: float = Field(
+        0.75,
+        ge=0.0,
+        le=1.0,
+        description="Largest ellipse eccentricity sqrt(1 - b^2/a^2) (paper: 0.75); clusters and leaves are longer.",
+    )
+    max_box_excess_px: float = Field(
+        4.0,
+        ge=0.0,
+        le=1000.0,
+        description="Largest amount, in pixels, by which the mask box's longer side may exceed the ellipse's "
+        "major axis 2a (paper: 4 at about 2 m); a thick stalk end lengthens the box.",
+    )
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if self.area_px[0] > self.area_px[1]:
+            raise ValueError(f"area_px low {self.area_px[0]} is above high {self.area_px[1]}")
+        return self
+
+    def passed(self, mask: np.ndarray) -> bool:
+        """Whether a component's mask (cropped to its box) passes all four tests."""
+        ellipse = moment_ellipse(mask)
+        if ellipse is None:
+            return False
+        box_length = max(mask.shape)
+        return (
+            self.area_px[0] <= ellipse.area_px <= self.area_px[1]
+            and ellipse.area_ratio > self.min_area_ratio
+            and ellipse.eccentricity < self.max_eccentricity
+            and box_length - 2.0 * ellipse.semi_major <= self.max_box_excess_px
+        )
+
+
 @dataclass(frozen=True)
 class _Component:
     box: tuple[int, int, int, int]  # x1, y1, x2, y2 in full-frame pixel-edge coordinates
     mask: np.ndarray  # bool, the box's size: the component's pixels with holes filled
     solidity: float
+
+
+def _open_line(mask: np.ndarray, length: int, axis: int) -> np.ndarray:
+    """Remove the runs of set pixels shorter than `length` along `axis` (1: rows, 0: columns).
+
+    Opening with a line of `length` pixels keeps exactly the runs at least that long. The image border
+    counts as unset. The dilation's anchor mirrors the erosion's, so even lengths do not shift the runs.
+    """
+    size = (length, 1) if axis == 1 else (1, length)  # OpenCV sizes are (width, height)
+    kernel = np.ones(size[::-1], np.uint8)
+    a = length // 2
+    anchor, mirrored = ((a, 0), (length - 1 - a, 0)) if axis == 1 else ((0, a), (0, length - 1 - a))
+    border = {"borderType": cv2.BORDER_CONSTANT, "borderValue": 0}
+    eroded = cv2.erode(mask, kernel, anchor=anchor, **border)
+    return cv2.dilate(eroded, kernel, anchor=mirrored, **border)
+
+
+def stalk_filter(mask: np.ndarray, width_px: int) -> np.ndarray:
+    """Seed 002's 1-D stalk filter on a uint8 mask: remove thin stalks while keeping the fruit's shape.
+
+    Along each row, then each column, runs of set pixels shorter than `width_px` are cleared; a
+    dilation with a disk of radius 1, limited to the input mask, then gives back the fruit's tips the
+    line filter cut.
+    """
+    if width_px < 2:
+        return mask
+    thin_removed = _open_line(_open_line(mask, width_px, axis=1), width_px, axis=0)
+    return cv2.dilate(thin_removed, _DISK_1) & mask
+
+
+def fill_holes(mask: np.ndarray, max_area_px: float | None) -> np.ndarray:
+    """Set the holes of a uint8 mask (unset regions the border cannot reach), all or those under an area."""
+    # Flood the unset pixels from a one-pixel frame around the image: those left unreached are holes.
+    unset = cv2.copyMakeBorder((mask == 0).view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=1)
+    cv2.floodFill(unset, None, (0, 0), 0, flags=4)
+    holes = unset[1:-1, 1:-1]
+    if max_area_px is not None and holes.any():
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(holes, connectivity=4, ltype=cv2.CV_32S)
+        for k in np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= max_area_px) + 1:  # large holes are few
+            x, y, w, h = stats[k, :4]
+            box = holes[y : y + h, x : x + w]
+            box[labels[y : y + h, x : x + w] == k] = 0
+    return mask | holes * np.uint8(255)
 
 
 def _ellipse_kernel(diameter_px: float) -> np.ndarray:
@@ -91,9 +189,44 @@ class ColorDetector:
             description="Keep only candidates brighter than Otsu's threshold on L* over the candidates and "
             "their surroundings (seed 002; for lit fruit on a darker background).",
         )
+        lab_a: tuple[LabChroma, LabChroma] | None = Field(
+            None,
+            description="Keep only candidates with CIE a* in [low, high] (signed, green < 0 < red); seed 002 uses "
+            "[-25, 25] for mango. Off by default.",
+        )
+        lab_b: tuple[LabChroma, LabChroma] | None = Field(
+            None,
+            description="Keep only candidates with CIE b* in [low, high] (signed, blue < 0 < yellow); seed 002 "
+            "uses [-20, 35] for mango. Off by default.",
+        )
         open_px: int = Field(3, ge=0, le=31, description="Opening kernel diameter in pixels (0 = no opening).")
         close_px: int = Field(7, ge=0, le=51, description="Closing kernel diameter in pixels (0 = no closing).")
-        min_area_px: int = Field(150, ge=1, le=1_000_000, description="Smallest component area kept, in pixels.")
+        fill_holes_px: int | None = Field(
+            None,
+            ge=0,
+            le=1_000_000,
+            description="Fill only the holes in a mask smaller than this many pixels (seed 002: 300); larger "
+            "ones stay and lower the area ratio of the ellipse tests. None fills every hole, 0 none.",
+        )
+        stalk_filter_px: int = Field(
+            0,
+            ge=0,
+            le=100,
+            description="Seed 002's stalk filter width w: runs narrower than w pixels along rows, then columns, "
+            "are removed, then a radius-1 dilation within the mask restores the fruit's tips (paper: 8 at "
+            "about 2 m, some 14 mm). 0 = off.",
+        )
+        ellipse_tests: EllipseTests | None = Field(
+            None,
+            description="Flag shape_rejected on components that fail seed 002's moment-ellipse tests, e.g. "
+            "{area_px: [1000, 8000]} with the paper's other criteria as defaults. None = no tests.",
+        )
+        min_area_px: int = Field(
+            150,
+            ge=1,
+            le=1_000_000,
+            description="Smallest component area kept, in pixels (seed 002's area opening: 300).",
+        )
         max_area_px: int = Field(
             150_000, ge=1, le=10_000_000, description="Largest component area kept, in pixels."
         )
@@ -110,9 +243,13 @@ class ColorDetector:
         class_id: int = Field(0, ge=0, le=10_000, description="Class id given to every detection.")
 
         @model_validator(mode="after")
-        def _area_window(self) -> Self:
+        def _intervals_ordered(self) -> Self:
             if self.min_area_px > self.max_area_px:
                 raise ValueError(f"min_area_px {self.min_area_px} is above max_area_px {self.max_area_px}")
+            for name in ("lab_a", "lab_b"):
+                interval = getattr(self, name)
+                if interval is not None and interval[0] > interval[1]:
+                    raise ValueError(f"{name} low {interval[0]} is above high {interval[1]}")
             return self
 
     def __init__(self, config: Config) -> None:
@@ -123,20 +260,42 @@ class ColorDetector:
         self._open = _ellipse_kernel(config.open_px / s) if config.open_px else None
         self._close = _ellipse_kernel(config.close_px / s) if config.close_px else None
         self._otsu_context = _ellipse_kernel(_OTSU_CONTEXT_PX / s)
+        self._chroma_bounds = self._lab_chroma_bounds()
+        self._stalk_px = round(config.stalk_filter_px / s)
+        self._hole_limit_px = None if config.fill_holes_px is None else config.fill_holes_px / (s * s)
+
+    def _lab_chroma_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """cv2.inRange bounds on OpenCV's 8-bit Lab, which stores a* + 128 and b* + 128 (L* * 255 / 100)."""
+        if self.config.lab_a is None and self.config.lab_b is None:
+            return None
+        low, high = [0, 0, 0], [255, 255, 255]
+        for channel, interval in ((1, self.config.lab_a), (2, self.config.lab_b)):
+            if interval is not None:
+                low[channel] = max(0, math.ceil(interval[0]) + 128)
+                high[channel] = min(255, math.floor(interval[1]) + 128)
+        return np.array(low, np.uint8), np.array(high, np.uint8)
 
     def _colour_mask(self, rgb: np.ndarray) -> np.ndarray:
         hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL)
         mask = cv2.inRange(hsv, *self._bounds[0])
         for low, high in self._bounds[1:]:
             mask |= cv2.inRange(hsv, low, high)
-        if self.config.otsu_lightness and mask.any():
+        if not (self.config.otsu_lightness or self._chroma_bounds is not None) or not mask.any():
+            return mask
+        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2Lab)
+        if self.config.otsu_lightness:
             # Otsu over the candidates and their surroundings separates bright fruit from the darker
             # background around it (seed 002 thresholds L* in a box twice the fruit's size).
-            lightness = cv2.cvtColor(rgb, cv2.COLOR_RGB2Lab)[..., 0]
-            context = cv2.dilate(mask, self._otsu_context)
-            around = lightness[context > 0].reshape(-1, 1)
+            lightness = cv2.extractChannel(lab, 0)
+            if cv2.countNonZero(mask) == mask.size:
+                around = lightness  # every pixel is a candidate (no HSV gate): the context is the frame
+            else:
+                context = cv2.dilate(mask, self._otsu_context)
+                around = lightness[context > 0].reshape(-1, 1)
             t, _ = cv2.threshold(around, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-            mask[lightness <= t] = 0
+            mask &= cv2.threshold(lightness, t, 255, cv2.THRESH_BINARY)[1]
+        if self._chroma_bounds is not None:
+            mask &= cv2.inRange(lab, *self._chroma_bounds)
         return mask
 
     def _clean(self, mask: np.ndarray) -> np.ndarray:
@@ -144,6 +303,11 @@ class ColorDetector:
             mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._open)
         if self._close is not None:
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
+        if self._stalk_px >= 2 or self._hole_limit_px is not None:
+            # Holes first, as in seed 002: the stalk filter would cut the thin rim beside a highlight.
+            mask = fill_holes(mask, self._hole_limit_px)
+        if self._stalk_px >= 2:
+            mask = stalk_filter(mask, self._stalk_px)
         return mask
 
     def _components(self, mask: np.ndarray, full_shape: tuple[int, int]) -> list[_Component]:
@@ -158,7 +322,8 @@ class ColorDetector:
             roi = (labels[y : y + bh, x : x + bw] == label).astype(np.uint8)
             contours, _ = cv2.findContours(roi, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             outline = max(contours, key=len)
-            cv2.drawContours(roi, [outline], -1, 1, thickness=cv2.FILLED)  # fills holes (highlights)
+            if self._hole_limit_px is None:
+                cv2.drawContours(roi, [outline], -1, 1, thickness=cv2.FILLED)  # fills holes (highlights)
             hull_area = cv2.contourArea(cv2.convexHull(outline))
             solidity = min(1.0, cv2.contourArea(outline) / hull_area) if hull_area > 0 else 0.0
             x1, y1 = round(x * sx), round(y * sy)
@@ -185,11 +350,16 @@ class ColorDetector:
             masks[i, y1:y2, x1:x2] = c.mask
         m = self.config.edge_margin_px
         edge = (xyxy[:, 0] <= m) | (xyxy[:, 1] <= m) | (xyxy[:, 2] >= w - m) | (xyxy[:, 3] >= h - m)
+        flags = np.where(edge, int(Flag.EDGE_CUT), 0).astype(np.int64)
+        tests = self.config.ellipse_tests
+        if tests is not None:
+            rejected = np.array([not tests.passed(c.mask) for c in components])
+            flags[rejected] |= int(Flag.SHAPE_REJECTED)
         return Detections(
             xyxy=xyxy,
             confidence=np.array([c.solidity for c in components]),
             class_id=np.full(n, self.config.class_id, np.int64),
             class_name=np.full(n, self.config.class_name, dtype=object),
             mask=masks,
-            flags=np.where(edge, int(Flag.EDGE_CUT), 0).astype(np.int64),
+            flags=flags,
         )
