@@ -10,6 +10,7 @@ detector:
     open_px: 3
     close_px: 7
     min_area_px: 150
+    split_touching: true    # touching fruit become one detection each
 sampler:
   name: kmeans-planar
   options:

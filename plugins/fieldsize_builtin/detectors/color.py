@@ -164,6 +164,60 @@ def fill_holes(mask: np.ndarray, max_area_px: float | None) -> np.ndarray:
     return mask | holes * np.uint8(255)
 
 
+def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) -> list[np.ndarray]:
+    """Split a blob of touching round fruit into one mask per fruit (distance transform, power diagram).
+
+    Each fruit is a maximum of the distance to the blob's outline. Two maxima are different fruit when
+    the outline pinches between them: the distance along the segment joining them dips below
+    `neck_ratio` times the smaller maximum. An elongated single fruit has no such dip and stays whole.
+    Returns [mask] when there is nothing to split.
+    """
+    roi = mask.astype(np.uint8)
+    dist = cv2.distanceTransform(roi, cv2.DIST_L2, 5)
+    size = max(3, 2 * int(min_radius_px) + 1)
+    peaks = (dist >= cv2.dilate(dist, _ellipse_kernel(size))) & (dist >= min_radius_px)
+    n, _, _, centroids = cv2.connectedComponentsWithStats(peaks.astype(np.uint8), connectivity=8)
+    if n <= 2:
+        return [mask]
+    centres = centroids[1:]
+    values = dist[np.clip(np.rint(centres[:, 1]).astype(int), 0, dist.shape[0] - 1),
+                  np.clip(np.rint(centres[:, 0]).astype(int), 0, dist.shape[1] - 1)]
+    strong = values >= 0.4 * values.max()  # ridge points of an irregular blob are not fruit centres
+    centres, values = centres[strong], values[strong]
+    accepted: list[int] = []
+    t = np.linspace(0.0, 1.0, 25)[:, None]
+    for i in np.argsort(-values):
+        separate = True
+        for j in accepted:
+            line = np.rint(centres[i] + t * (centres[j] - centres[i])).astype(int)
+            neck = dist[line[:, 1], line[:, 0]].min()
+            # Touching fruit join through a narrow neck; a path that leaves the blob (two points on a
+            # crescent left by a leaf) or that does not narrow (one fruit) is no reason to split.
+            if neck == 0 or neck >= neck_ratio * min(values[i], values[j]):
+                separate = False
+                break
+        if separate:
+            accepted.append(int(i))
+    if len(accepted) < 2:
+        return [mask]
+    # Each pixel goes to the centre of smallest power |p - c|^2 - r^2: for overlapping circles the
+    # dividing line is exactly the chord through the points where their outlines cross.
+    ys, xs = np.nonzero(mask)
+    c = centres[accepted]
+    r = values[accepted]
+    power = (xs[:, None] - c[None, :, 0]) ** 2 + (ys[:, None] - c[None, :, 1]) ** 2 - r[None, :] ** 2
+    owner = np.argmin(power, axis=1)
+    parts = []
+    for k in range(len(accepted)):
+        part = np.zeros(mask.shape, bool)
+        part[ys[owner == k], xs[owner == k]] = True
+        parts.append(part)
+    smallest = np.pi * min_radius_px**2
+    if any(part.sum() < smallest for part in parts):
+        return [mask]  # a sliver is no fruit: the split was wrong
+    return parts
+
+
 def _ellipse_kernel(diameter_px: float) -> np.ndarray:
     size = 2 * int(diameter_px / 2) + 1  # odd, so the kernel is centred and the mask does not shift
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
@@ -220,6 +274,21 @@ class ColorDetector:
             None,
             description="Flag shape_rejected on components that fail seed 002's moment-ellipse tests, e.g. "
             "{area_px: [1000, 8000]} with the paper's other criteria as defaults. None = no tests.",
+        )
+        split_touching: bool = Field(
+            False,
+            description="Split blobs of touching fruit where their outline pinches (distance-transform "
+            "centres, pixels to the nearest circle); a blob is tried when its solidity is below split_solidity.",
+        )
+        split_solidity: float = Field(
+            0.95, gt=0.0, le=1.0, description="Try to split components less solid (area / convex hull) than this."
+        )
+        split_neck_ratio: float = Field(
+            0.75,
+            gt=0.0,
+            lt=1.0,
+            description="Two centres are different fruit when the blob between them narrows below this "
+            "fraction of the smaller one's radius.",
         )
         min_area_px: int = Field(
             150,
@@ -326,12 +395,39 @@ class ColorDetector:
                 cv2.drawContours(roi, [outline], -1, 1, thickness=cv2.FILLED)  # fills holes (highlights)
             hull_area = cv2.contourArea(cv2.convexHull(outline))
             solidity = min(1.0, cv2.contourArea(outline) / hull_area) if hull_area > 0 else 0.0
-            x1, y1 = round(x * sx), round(y * sy)
-            x2, y2 = min(w, round((x + bw) * sx)), min(h, round((y + bh) * sy))
-            if (x2 - x1, y2 - y1) != (bw, bh):
-                roi = cv2.resize(roi, (x2 - x1, y2 - y1), interpolation=cv2.INTER_NEAREST)
-            out.append(_Component((x1, y1, x2, y2), roi.astype(bool), solidity))
+            if self.config.split_touching and solidity < self.config.split_solidity:
+                min_radius = np.sqrt(self.config.min_area_px / np.pi) / max(sx, sy)
+                parts = split_touching(roi.astype(bool), min_radius, self.config.split_neck_ratio)
+                if len(parts) > 1:
+                    out.extend(self._part(part, x, y, sx, sy, full_shape) for part in parts)
+                    continue
+            out.append(self._scaled(roi.astype(bool), (x, y, bw, bh), solidity, sx, sy, full_shape))
         return out
+
+    @staticmethod
+    def _scaled(
+        roi: np.ndarray, xywh: tuple[int, int, int, int], solidity: float, sx: float, sy: float,
+        full_shape: tuple[int, int],
+    ) -> _Component:
+        """A component found on the (possibly downscaled) mask, in full-frame coordinates."""
+        h, w = full_shape
+        x, y, bw, bh = xywh
+        x1, y1 = round(x * sx), round(y * sy)
+        x2, y2 = min(w, round((x + bw) * sx)), min(h, round((y + bh) * sy))
+        if (x2 - x1, y2 - y1) != (bw, bh):
+            roi = cv2.resize(roi.astype(np.uint8), (x2 - x1, y2 - y1), interpolation=cv2.INTER_NEAREST) > 0
+        return _Component((x1, y1, x2, y2), roi, solidity)
+
+    def _part(self, part: np.ndarray, x: int, y: int, sx: float, sy: float, full_shape: tuple[int, int]) -> _Component:
+        """One fruit split off a blob: its own tight box, mask and solidity."""
+        ys, xs = np.nonzero(part)
+        r0, r1, c0, c1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        roi = part[r0:r1, c0:c1]
+        contours, _ = cv2.findContours(roi.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        outline = max(contours, key=len)
+        hull_area = cv2.contourArea(cv2.convexHull(outline))
+        solidity = min(1.0, cv2.contourArea(outline) / hull_area) if hull_area > 0 else 0.0
+        return self._scaled(roi, (x + int(c0), y + int(r0), int(c1 - c0), int(r1 - r0)), solidity, sx, sy, full_shape)
 
     def detect(self, frame: Frame) -> Detections:
         rgb = frame.color
