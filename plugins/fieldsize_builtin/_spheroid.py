@@ -102,12 +102,15 @@ def _outline_is_true_edge(
     p = contour.astype(np.float64)
     normal = p - centroid
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
-    outside = np.rint(p + step_px * normal).astype(np.intp)
     on_border = (p[:, 0] <= 0) | (p[:, 1] <= 0) | (p[:, 0] >= w - 1) | (p[:, 1] >= h - 1)
-    ox = np.clip(outside[:, 0], 0, w - 1)
-    oy = np.clip(outside[:, 1], 0, h - 1)
-    beyond = depth[oy, ox] * mm_per_unit
-    nearer = (beyond > 0) & (beyond < fruit_mm - tol_mm)
+    nearer = np.zeros(len(p), bool)
+    # Look a few pixels out, past the mixed pixels at the edge itself.
+    for k in (1.0, 2.0, 3.0):
+        outside = np.rint(p + k * step_px * normal).astype(np.intp)
+        ox = np.clip(outside[:, 0], 0, w - 1)
+        oy = np.clip(outside[:, 1], 0, h - 1)
+        beyond = depth[oy, ox] * mm_per_unit
+        nearer |= (beyond > 0) & (beyond < fruit_mm - tol_mm)
     return ~(on_border | nearer)
 
 
@@ -116,7 +119,7 @@ def complete_silhouettes(
     detections: Detections,
     min_true_fraction: float = 0.9,
     min_fit_points: int = 12,
-    step_px: float = 3.0,
+    step_px: float = 2.0,
 ) -> CompletedSilhouettes:
     """Whole-fruit boxes from masks whose outline may be partly hidden by nearer things or the border.
 

@@ -10,7 +10,9 @@ c, which depend on it. Unlike a mean or median of depth, this uses the curvature
 biased by it, and unlike the single centre pixel it does not depend on one noisy or missing value.
 
 Reported: depth_mm, the front surface (the centre less a along the ray, in z); center_mm and radius_mm
-(a, the depth semi-axis) for sizers that use them.
+(a, the depth semi-axis) for sizers that use them. When the implied centres disagree (their spread is
+over a tenth of the radius, or the camera's noise), the region is not the cap of one fruit (two fruit
+merged into one detection, a leaf or stem inside the mask) and the detection is flagged shape_rejected.
 """
 
 from __future__ import annotations
@@ -42,6 +44,16 @@ class SpheroidCap:
         min_points: int = Field(12, ge=3, le=100_000, description="Fewest usable points for a centre.")
         max_points: int = Field(600, ge=10, le=1_000_000, description="Subsample a cap to at most this many points.")
         iterations: int = Field(3, ge=1, le=20, description="Updates of the semi-axes from the centre distance.")
+        max_spread_fraction: float = Field(
+            0.1, gt=0.0, le=10.0,
+            description="Flag shape_rejected when the centres the points imply spread (median absolute "
+            "deviation) more than this fraction of the radius: touching fruit, a leaf or a stem in the mask.",
+        )
+        noise_floor_mm_at_1m: float = Field(
+            4.0, ge=0.0, le=100.0,
+            description="Spread always allowed, at 1 m (grows with distance squared, as stereo noise does; "
+            "about a D435's noise at 1 m).",
+        )
         min_valid_fraction: float = Field(
             0.3, ge=0.0, le=1.0, description="Flag low_depth_fill when less of the mask than this has depth."
         )
@@ -100,6 +112,7 @@ class SpheroidCap:
             ex, ey = lateral_frame(d)
             along, x, y = points @ d, points @ ex, points @ ey
             distance = float(np.median(along))
+            spread = np.inf
             for _ in range(cfg.iterations):
                 a, c = distance * np.sin(sil.half_angle_w[i]), distance * np.sin(sil.half_angle_h[i])
                 s2 = (x / a) ** 2 + (y / c) ** 2
@@ -108,8 +121,13 @@ class SpheroidCap:
                     inner = s2 < 1.0
                 if np.count_nonzero(inner) < cfg.min_points:
                     break
-                distance = float(np.median(along[inner] + a * np.sqrt(1.0 - s2[inner])))
+                implied = along[inner] + a * np.sqrt(1.0 - s2[inner])
+                distance = float(np.median(implied))
+                spread = float(np.median(np.abs(implied - distance)))
             a = distance * np.sin(sil.half_angle_w[i])
+            noise = cfg.noise_floor_mm_at_1m * (distance / 1000.0) ** 2
+            if not spread <= max(cfg.max_spread_fraction * a, noise):
+                flags[i] |= Flag.SHAPE_REJECTED  # the points are not the surface of one fruit
             center[i] = distance * d
             radius[i] = a
             depth_mm[i] = (distance - a) * d[2]

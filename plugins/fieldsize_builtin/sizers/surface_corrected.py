@@ -26,6 +26,11 @@ class SurfaceCorrected:
         use_sampler_centre: bool = Field(
             True, description="Use the centre a sampler fitted (center_mm) when it gives one."
         )
+        size_rejected: bool = Field(
+            False,
+            description="Also size fruit the detector or sampler flagged shape_rejected (merged fruit, a "
+            "mask that is not one fruit); by default they keep their position but get no size.",
+        )
         complete_occluded: bool = Field(
             True,
             description="Where a nearer object or the image border hides part of a masked fruit's outline, "
@@ -54,6 +59,10 @@ class SurfaceCorrected:
             fitted = np.linalg.norm(samples.center_mm, axis=1)
             distance = np.where(np.isfinite(fitted), fitted, distance)
         semi_w, semi_h = sil.semi_axes(distance)
+        if not self.config.size_rejected:
+            rejected = ((detections.flags | samples.flags) & Flag.SHAPE_REJECTED) != 0
+            semi_w = np.where(rejected, np.nan, semi_w)
+            semi_h = np.where(rejected, np.nan, semi_h)
         return Measurements(
             center_mm=sil.direction * distance[:, None],
             height_mm=2 * semi_h,
