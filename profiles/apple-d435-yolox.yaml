@@ -3,7 +3,7 @@
 # path is taken from the folder you run fieldsize in, ~ is expanded. The paths below are the shared
 # YOLOX-Nano of the development setup (../shared/data, see its PROVENANCE.md), seen from the repository root.
 name: apple-d435-yolox
-description: Apples and oranges with a RealSense D435; YOLOX (COCO) boxes, k-means planar depth and depth-contour size.
+description: Apples and oranges with a RealSense D435; YOLOX (COCO) boxes, fieldsize's spheroid-cap centre and surface-corrected size.
 detector:
   name: onnx-yolox
   options:
@@ -16,13 +16,11 @@ detector:
     providers: auto          # CUDA when onnxruntime-gpu is installed, else CPU
     threads: 0               # onnxruntime's choice
 sampler:
-  name: kmeans-planar
+  name: spheroid-cap         # without masks it uses the ellipse inscribed in each box
   options:
-    k: 5
-    gradient_a: 0.01
-    front_glass_offset_mm: 4.2
+    depth_offset_mm: 4.2
 sizer:
-  name: depth-contour
+  name: surface-corrected
 recording:
   rerun: true
   jpeg_quality: 85

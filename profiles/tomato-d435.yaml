@@ -1,6 +1,7 @@
-# The default profile: ripe and half-ripe tomatoes seen by a RealSense D435 at 0.3-1 m (seed 000's setup).
+# The default profile: ripe to breaker tomatoes seen by a RealSense D435 at 0.3-1 m (seed 000's setup),
+# located and sized with fieldsize's own methods (docs/benchmarks/accuracy.md compares them with the papers').
 name: tomato-d435
-description: Tomatoes (red to orange) with a RealSense D435 at 0.3-1 m; seed 000's k-means planar depth and depth-contour size.
+description: Tomatoes (red to yellow-orange) with a RealSense D435 at 0.3-1 m; fieldsize's spheroid-cap centre and surface-corrected size.
 detector:
   name: color
   options:
@@ -12,13 +13,11 @@ detector:
     min_area_px: 150
     split_touching: true    # touching fruit become one detection each
 sampler:
-  name: kmeans-planar
+  name: spheroid-cap
   options:
-    k: 5
-    gradient_a: 0.01
-    front_glass_offset_mm: 4.2
+    depth_offset_mm: 4.2     # the D435's depth origin to front glass (seed 000)
 sizer:
-  name: depth-contour
+  name: surface-corrected
 recording:
   rerun: true
   jpeg_quality: 85

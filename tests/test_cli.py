@@ -60,7 +60,7 @@ def test_survey_writes_csv_recording_and_manifest(lab_recording, tmp_path):
     assert frames == set(range(6))
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["status"] == "complete" and manifest["frames"] == 6
-    assert manifest["plugins"]["sampler"]["name"] == "kmeans-planar"
+    assert manifest["plugins"]["sampler"]["name"] == "spheroid-cap"
     assert (out / "recording.rrd").stat().st_size > 10_000
 
 

@@ -47,11 +47,19 @@ def test_every_frame_and_fruit_is_measured(lab_run):
 def test_lab_accuracy_of_the_default_profile(lab_run):
     _, outputs, recording = lab_run
     score = _score(read_detections_csv(outputs.detections_csv), read_truth(recording.with_suffix(".truth.csv")))
-    # Seed 000's method reports the fruit's front surface as its Z, so Z is short by about a radius
-    # (25-40 mm for these fruit); X and Y shrink with it. Sizes come from that nearer depth too.
+    # fieldsize's own methods: centre and size within about 2 mm of the truth at 300-800 mm.
+    for q in ("x_mm", "y_mm", "z_mm", "height_mm", "width_mm"):
+        assert score.rmse(q) < 2.5, (q, score.rmse(q))
+    assert abs(score.bias("z_mm")) < 1.5
+
+
+def test_seed_000_profile_reproduces_the_papers_front_surface_z(lab_recording, tmp_path):
+    _, outputs = survey(str(lab_recording), "tomato-d435-seed000", tmp_path / "seed000")
+    score = _score(read_detections_csv(outputs.detections_csv), read_truth(lab_recording.with_suffix(".truth.csv")))
+    # Seed 000 reports the fruit's front surface as its Z, so Z is short by about a radius
+    # (25-40 mm for these fruit); sizes come from that nearer depth too.
     assert -45 < score.bias("z_mm") < -15
     assert score.rmse("height_mm") < 5.0 and score.rmse("width_mm") < 6.0
-    assert score.rmse("x_mm") < 10.0 and score.rmse("y_mm") < 10.0
 
 
 def test_mass_column_follows_the_profile_model(lab_run):
@@ -80,7 +88,7 @@ def test_manifest_describes_the_run(lab_run):
     assert manifest["frames"] == LAB_FRAMES and manifest["detections"] == stats.detections
     assert manifest["input"]["sha256"] and manifest["input"]["size_bytes"] == recording.stat().st_size
     assert manifest["profile"]["name"] == "tomato-d435"
-    assert manifest["plugins"]["sizer"]["name"] == "depth-contour"
+    assert manifest["plugins"]["sizer"]["name"] == "surface-corrected"
     assert manifest["software"]["pyrealsense2"] and manifest["software"]["rerun"]
     assert manifest["end_time"] >= manifest["start_time"]
 

@@ -136,3 +136,25 @@ def test_silhouette_angles_match_a_sphere():
     sil = silhouette(INTR, dets.xyxy)
     semi_w, semi_h = sil.semi_axes(np.hypot(500.0, 0.0))
     assert semi_w[0] == pytest.approx(40.0, abs=0.7) and semi_h[0] == pytest.approx(40.0, abs=0.7)
+
+
+def test_without_masks_the_box_ellipse_is_sampled():
+    frame, dets = frame_and_detections([FRUIT], noise_mm=1.0)
+    boxes_only = Detections(dets.xyxy, dets.confidence, dets.class_id, dets.class_name)  # as YOLO gives
+    samples, m = measure(frame, boxes_only, "spheroid-cap", "surface-corrected", depth_offset_mm=0.0)
+    np.testing.assert_allclose(samples.center_mm[0], FRUIT[:3], atol=1.5)
+    assert m.width_mm[0] == pytest.approx(64.0, abs=1.5)
+
+
+def test_two_fruit_in_one_detection_are_flagged_and_not_sized():
+    near, far = (-20.0, 0.0, 450.0, 30.0, 30.0), (45.0, 10.0, 520.0, 30.0, 30.0)
+    frame, dets = frame_and_detections([near, far])
+    merged = Detections(
+        [[dets.xyxy[:, 0].min(), dets.xyxy[:, 1].min(), dets.xyxy[:, 2].max(), dets.xyxy[:, 3].max()]],
+        [1.0], [0], ["fruit"], mask=dets.mask.any(axis=0, keepdims=True),
+    )
+    samples, m = measure(frame, merged, "spheroid-cap", "surface-corrected", depth_offset_mm=0.0)
+    assert samples.flags[0] & Flag.SHAPE_REJECTED
+    assert np.isnan(m.width_mm[0]) and np.isfinite(m.center_mm[0]).all()
+    single, _ = measure(frame, dets[[0]], "spheroid-cap", "surface-corrected", depth_offset_mm=0.0)
+    assert not single.flags[0] & Flag.SHAPE_REJECTED

@@ -74,9 +74,10 @@ def centre_from_front(front_z_mm: np.ndarray, sil: Silhouette) -> np.ndarray:
 
 def lateral_frame(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unit vectors across (horizontal, nearest to the camera's x) and down, perpendicular to a ray."""
-    ex = np.array([1.0, 0.0, 0.0]) - direction[0] * direction
-    ex /= np.linalg.norm(ex)
-    ey = np.cross(direction, ex)
+    dx, dy, dz = direction
+    ex = np.array([1.0 - dx * dx, -dx * dy, -dx * dz])
+    ex /= np.sqrt(ex @ ex)
+    ey = np.array([dy * ex[2] - dz * ex[1], dz * ex[0] - dx * ex[2], dx * ex[1] - dy * ex[0]])  # d x ex
     return ex, ey
 
 

@@ -70,8 +70,9 @@ class SpheroidCap:
             region = detections.mask[i][box].astype(np.uint8)
         else:
             h, w = rows.stop - rows.start, cols.stop - cols.start
-            region = np.zeros((h, w), np.uint8)
-            cv2.ellipse(region, ((w - 1) / 2, (h - 1) / 2), (w / 2, h / 2), 0, 0, 360, 1, -1)
+            v, u = np.ogrid[:h, :w]
+            inside = ((u - (w - 1) / 2) / (w / 2)) ** 2 + ((v - (h - 1) / 2) / (h / 2)) ** 2 <= 1.0
+            region = inside.astype(np.uint8)
         if self._kernel is not None:
             eroded = cv2.erode(region, self._kernel)
             if eroded.any():
@@ -112,9 +113,10 @@ class SpheroidCap:
             ex, ey = lateral_frame(d)
             along, x, y = points @ d, points @ ex, points @ ey
             distance = float(np.median(along))
-            spread = np.inf
+            sin_w, sin_h = np.sin(sil.half_angle_w[i]), np.sin(sil.half_angle_h[i])
+            implied = None
             for _ in range(cfg.iterations):
-                a, c = distance * np.sin(sil.half_angle_w[i]), distance * np.sin(sil.half_angle_h[i])
+                a, c = distance * sin_w, distance * sin_h
                 s2 = (x / a) ** 2 + (y / c) ** 2
                 inner = s2 < cfg.inner_fraction**2
                 if np.count_nonzero(inner) < cfg.min_points:
@@ -123,7 +125,7 @@ class SpheroidCap:
                     break
                 implied = along[inner] + a * np.sqrt(1.0 - s2[inner])
                 distance = float(np.median(implied))
-                spread = float(np.median(np.abs(implied - distance)))
+            spread = float(np.median(np.abs(implied - distance))) if implied is not None else np.inf
             a = distance * np.sin(sil.half_angle_w[i])
             noise = cfg.noise_floor_mm_at_1m * (distance / 1000.0) ** 2
             if not spread <= max(cfg.max_spread_fraction * a, noise):
