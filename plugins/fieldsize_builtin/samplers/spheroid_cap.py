@@ -28,6 +28,15 @@ from fieldsize_builtin._common import box_center_pixel
 from fieldsize_builtin._spheroid import complete_silhouettes, lateral_frame, silhouette
 
 
+def _median(values: np.ndarray) -> float:
+    """np.median without its overhead, which dominates on the few hundred points of one fruit."""
+    k = values.size // 2
+    part = np.partition(values, k - 1 if values.size % 2 == 0 else k)
+    if values.size % 2:
+        return float(part[k])
+    return float((part[k - 1] + part[k:].min()) / 2)
+
+
 class SpheroidCap:
     """Centre of a spheroid fitted to the visible cap of the fruit (fieldsize's method)."""
 
@@ -112,7 +121,7 @@ class SpheroidCap:
             d = sil.direction[i]
             ex, ey = lateral_frame(d)
             along, x, y = points @ d, points @ ex, points @ ey
-            distance = float(np.median(along))
+            distance = _median(along)
             sin_w, sin_h = np.sin(sil.half_angle_w[i]), np.sin(sil.half_angle_h[i])
             implied = None
             for _ in range(cfg.iterations):
@@ -124,8 +133,8 @@ class SpheroidCap:
                 if np.count_nonzero(inner) < cfg.min_points:
                     break
                 implied = along[inner] + a * np.sqrt(1.0 - s2[inner])
-                distance = float(np.median(implied))
-            spread = float(np.median(np.abs(implied - distance))) if implied is not None else np.inf
+                distance = _median(implied)
+            spread = _median(np.abs(implied - distance)) if implied is not None else np.inf
             a = distance * np.sin(sil.half_angle_w[i])
             noise = cfg.noise_floor_mm_at_1m * (distance / 1000.0) ** 2
             if not spread <= max(cfg.max_spread_fraction * a, noise):
