@@ -18,6 +18,7 @@ from onnx import TensorProto, helper, numpy_helper
 from fieldsize import registry
 from fieldsize.errors import ConfigError
 from fieldsize.types import CameraIntrinsics, Flag, Frame
+from fieldsize_builtin import _onnx_runtime
 from fieldsize_builtin.detectors import _onnx
 from fieldsize_builtin.detectors._onnx import Letterbox, letterbox, nms
 
@@ -316,13 +317,13 @@ def test_threads_reach_onnxruntime(yolo_model):
 
 
 def test_execution_providers(monkeypatch):
-    monkeypatch.setattr(_onnx, "_available_providers", lambda: ["CPUExecutionProvider"])
-    assert _onnx.execution_providers("auto") == ["CPUExecutionProvider"]
+    monkeypatch.setattr(_onnx_runtime, "available_providers", lambda: ["CPUExecutionProvider"])
+    assert _onnx.execution_providers("auto", _onnx.WHERE) == ["CPUExecutionProvider"]
     with pytest.raises(ConfigError, match="^detector.options.providers: CUDA was asked for"):
-        _onnx.execution_providers("cuda")
-    monkeypatch.setattr(_onnx, "_available_providers", lambda: ["CUDAExecutionProvider", "CPUExecutionProvider"])
-    assert _onnx.execution_providers("auto") == ["CUDAExecutionProvider", "CPUExecutionProvider"]
-    assert _onnx.execution_providers("cpu") == ["CPUExecutionProvider"]
+        _onnx.execution_providers("cuda", _onnx.WHERE)
+    monkeypatch.setattr(_onnx_runtime, "available_providers", lambda: ["CUDAExecutionProvider", "CPUExecutionProvider"])
+    assert _onnx.execution_providers("auto", _onnx.WHERE) == ["CUDAExecutionProvider", "CPUExecutionProvider"]
+    assert _onnx.execution_providers("cpu", _onnx.WHERE) == ["CPUExecutionProvider"]
 
 
 # ---------------------------------------------------------------- the shared COCO models

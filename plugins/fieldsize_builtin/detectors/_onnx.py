@@ -17,7 +17,7 @@ import difflib
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import ClassVar, Literal
 
 import cv2
 import numpy as np
@@ -27,6 +27,7 @@ from typing_extensions import Self
 
 from fieldsize.errors import ConfigError
 from fieldsize.protocols import PluginConfig
+from fieldsize_builtin._onnx_runtime import execution_providers, first_line, model_input_size
 from fieldsize.types import Detections, Flag, Frame
 
 WHERE = "detector.options"
@@ -239,26 +240,6 @@ def class_filter(classes: list[int | str], names: list[str]) -> np.ndarray:
     return np.array(sorted(ids), np.int64)
 
 
-def _available_providers() -> list[str]:
-    import onnxruntime as ort
-
-    return list(ort.get_available_providers())
-
-
-def execution_providers(choice: str) -> list[str]:
-    cuda = "CUDAExecutionProvider" in _available_providers()
-    if choice == "cuda" and not cuda:
-        raise ConfigError(
-            f"{WHERE}.providers: CUDA was asked for but onnxruntime offers no CUDA (install onnxruntime-gpu)"
-        )
-    return (["CUDAExecutionProvider"] if cuda and choice != "cpu" else []) + ["CPUExecutionProvider"]
-
-
-def _first_line(exc: Exception) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
-
-
 class OnnxModel:
     """An onnxruntime session of a one-input, one-output image model, checked when it is opened."""
 
@@ -269,11 +250,11 @@ class OnnxModel:
         options.intra_op_num_threads = config.threads
         options.log_severity_level = 3  # errors only: the optimiser's warnings mean nothing to a user
         path = config.model
-        providers = execution_providers(config.providers)
+        providers = execution_providers(config.providers, WHERE)
         try:
             self.session = ort.InferenceSession(str(path), sess_options=options, providers=providers)
         except Exception as exc:  # onnxruntime's errors derive from Exception only
-            raise ConfigError(f"{WHERE}.model: {path} is not a usable ONNX model: {_first_line(exc)}") from None
+            raise ConfigError(f"{WHERE}.model: {path} is not a usable ONNX model: {first_line(exc)}") from None
         inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
         if len(inputs) != 1 or len(outputs) != 1:
             raise ConfigError(
@@ -282,35 +263,19 @@ class OnnxModel:
             )
         self.input_name, self.output_name = inputs[0].name, outputs[0].name
         self.input_dtype = self._input_dtype(inputs[0].type)
-        self.input_hw = self._input_size(inputs[0].shape, config.input_size)
+        self.input_hw = model_input_size(inputs[0].shape, config.input_size, WHERE)
         self.metadata: dict[str, str] = dict(self.session.get_modelmeta().custom_metadata_map)
         # One run on a blank image gives the output's actual shape (dynamic exports declare none) and
         # takes the first-run cost out of the first frame.
         try:
             self.output_shape = tuple(self.run(np.zeros((1, 3, *self.input_hw), self.input_dtype)).shape)
         except Exception as exc:
-            raise ConfigError(f"{WHERE}.model: {path.name} fails on a blank image: {_first_line(exc)}") from None
+            raise ConfigError(f"{WHERE}.model: {path.name} fails on a blank image: {first_line(exc)}") from None
 
     def _input_dtype(self, onnx_type: str) -> type:
         if onnx_type not in _INPUT_DTYPES:
             raise ConfigError(f"{WHERE}.model: expected a float or float16 image input, the model takes {onnx_type}")
         return _INPUT_DTYPES[onnx_type]
-
-    @staticmethod
-    def _input_size(shape: list[Any], requested: tuple[int, int] | None) -> tuple[int, int]:
-        if len(shape) != 4 or isinstance(shape[1], int) and shape[1] != 3:
-            raise ConfigError(f"{WHERE}.model: expected an input of shape [1, 3, height, width], got {shape}")
-        fixed = [d if isinstance(d, int) else None for d in shape[2:]]
-        if None not in fixed:
-            if requested is not None and tuple(fixed) != tuple(requested):
-                raise ConfigError(
-                    f"{WHERE}.input_size: the model's input is fixed at {fixed}, input_size {list(requested)} "
-                    "cannot be used"
-                )
-            return fixed[0], fixed[1]  # type: ignore[return-value]
-        if requested is None:
-            raise ConfigError(f"{WHERE}.input_size: the model's input size is dynamic ({shape}); set input_size")
-        return requested
 
     def run(self, blob: np.ndarray) -> np.ndarray:
         return self.session.run([self.output_name], {self.input_name: blob})[0]

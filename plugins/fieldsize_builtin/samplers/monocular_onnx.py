@@ -29,7 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 import cv2
 import numpy as np
@@ -38,6 +38,7 @@ from typing_extensions import Self
 
 from fieldsize.errors import ConfigError
 from fieldsize.protocols import PluginConfig
+from fieldsize_builtin._onnx_runtime import execution_providers, first_line, model_input_size
 from fieldsize.types import DepthSamples, Detections, Flag, Frame
 from fieldsize_builtin._common import box_center_pixel, center_index
 
@@ -279,11 +280,6 @@ def preprocess(
     return blob, (slice(top, top + nh), slice(left, left + nw))
 
 
-def _first_line(exc: Exception) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
-
-
 class _DepthModel:
     """The onnxruntime session of a one-input image model with one relative-depth map out, checked on opening."""
 
@@ -299,12 +295,11 @@ class _DepthModel:
         options.intra_op_num_threads = config.threads
         options.log_severity_level = 3  # errors only: the optimiser's warnings mean nothing to a user
         options.add_session_config_entry("session.intra_op.allow_spinning", "0")  # no busy idle threads
+        providers = execution_providers(config.providers, WHERE)
         try:
-            self.session = ort.InferenceSession(str(path), sess_options=options, providers=_providers(config.providers))
-        except ConfigError:
-            raise
+            self.session = ort.InferenceSession(str(path), sess_options=options, providers=providers)
         except Exception as exc:  # noqa: BLE001 - onnxruntime's errors derive from Exception only
-            raise ConfigError(f"{WHERE}.model: {path} is not a usable ONNX model: {_first_line(exc)}") from None
+            raise ConfigError(f"{WHERE}.model: {path} is not a usable ONNX model: {first_line(exc)}") from None
         inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
         if len(inputs) != 1 or len(outputs) != 1:
             raise ConfigError(
@@ -314,7 +309,7 @@ class _DepthModel:
         if inputs[0].type != "tensor(float)":
             raise ConfigError(f"{WHERE}.model: expected a float32 image input, the model takes {inputs[0].type}")
         self.input_name = inputs[0].name
-        self.input_hw = _input_size(inputs[0].shape, config.input_size)
+        self.input_hw = model_input_size(inputs[0].shape, config.input_size, WHERE)
         # A blank run gives the output's actual shape (dynamic exports declare none) and takes the
         # first-run cost out of the first frame.
         self.output_hw = _map_size(self._run(np.zeros((1, 3, *self.input_hw), np.float32)).shape)
@@ -339,33 +334,6 @@ class _DepthModel:
         if crop.shape == (h, w):
             return crop
         return cv2.resize(crop, (w, h), interpolation=cv2.INTER_LINEAR)
-
-
-def _providers(choice: str) -> list[str]:
-    import onnxruntime as ort
-
-    cuda = "CUDAExecutionProvider" in ort.get_available_providers()
-    if choice == "cuda" and not cuda:
-        raise ConfigError(
-            f"{WHERE}.providers: CUDA was asked for but onnxruntime offers no CUDA (install onnxruntime-gpu)"
-        )
-    return (["CUDAExecutionProvider"] if cuda and choice != "cpu" else []) + ["CPUExecutionProvider"]
-
-
-def _input_size(shape: list[Any], requested: tuple[int, int] | None) -> tuple[int, int]:
-    if len(shape) != 4 or (isinstance(shape[1], int) and shape[1] != 3):
-        raise ConfigError(f"{WHERE}.model: expected an input of shape [1, 3, height, width], got {shape}")
-    fixed = [d if isinstance(d, int) else None for d in shape[2:]]
-    if None not in fixed:
-        if requested is not None and tuple(fixed) != tuple(requested):
-            raise ConfigError(
-                f"{WHERE}.input_size: the model's input is fixed at {fixed}, input_size {list(requested)} "
-                "cannot be used"
-            )
-        return fixed[0], fixed[1]  # type: ignore[return-value]
-    if requested is None:
-        raise ConfigError(f"{WHERE}.input_size: the model's input size is dynamic ({shape}); set input_size")
-    return requested
 
 
 def _map_size(shape: tuple[int, ...]) -> tuple[int, int]:
