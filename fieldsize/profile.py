@@ -15,6 +15,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from fieldsize import registry
+from fieldsize.calibrate.gate import CalibrationGate
 from fieldsize.errors import ConfigError
 from fieldsize.mass import MassModel
 
@@ -44,6 +45,7 @@ class Profile(BaseModel):
     sizer: PluginRef
     mass: MassModel | None = Field(None, description="Allometric mass model; adds the mass_g column.")
     recording: RecordingOptions = Field(default_factory=RecordingOptions)
+    calibration: CalibrationGate | None = Field(None, description="Calibration file the survey depends on.")
 
 
 def search_dirs() -> list[Path]:

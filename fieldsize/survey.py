@@ -7,12 +7,14 @@ disk, Ctrl-C) the outputs hold every finished frame and the manifest says how th
 from __future__ import annotations
 
 import contextlib
+import logging
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from fieldsize import profile as profiles
+from fieldsize.calibrate.gate import GateResult, check_gate, corrected_frames
 from fieldsize.errors import FieldsizeError, SinkError, SourceError
 from fieldsize.pipeline import SurveyStats, run
 from fieldsize.sinks import CsvSink, ManifestWriter, RerunSink
@@ -26,6 +28,7 @@ class SurveyOutputs:
     detections_csv: Path
     recording: Path | None
     manifest: Path
+    warnings: list[str] = field(default_factory=list)  # calibration problems the profile lets pass
 
 
 def prepare_out_dir(out_dir: Path) -> SurveyOutputs:
@@ -66,14 +69,24 @@ def survey(
     on_start: Callable[[Any], None] | None = None,
     max_frames: int | None = None,
     rerun: bool | None = None,
+    on_warning: Callable[[str], None] | None = None,
 ) -> tuple[SurveyStats, SurveyOutputs]:
     """Run one survey. Raises FieldsizeError (after closing every output) when the run cannot finish."""
     prof, prof_path = profiles.load(profile_name)
+    gate: GateResult | None = check_gate(prof.calibration, prof_path.parent) if prof.calibration else None
     detector, sampler, sizer = profiles.build_plugins(prof)
     log_rerun = prof.recording.rerun if rerun is None else rerun
     outputs = prepare_out_dir(out_dir)
     if not log_rerun:
         outputs.recording = None
+    calibration = gate.calibration if gate else None
+    if gate:
+        outputs.warnings = list(gate.warnings)
+        for warning in gate.warnings:
+            if on_warning is not None:
+                on_warning(warning)
+            else:
+                logging.getLogger("fieldsize").warning("warning: %s", warning)
     stats = SurveyStats()
     with open_source(input_spec) as source:
         if on_start is not None:
@@ -96,7 +109,10 @@ def survey(
                     source_info=source.info,
                 )
             )
-            sinks: list[Any] = [stack.enter_context(CsvSink(outputs.detections_csv))]
+            if gate:
+                manifest.update(calibration=gate.manifest_entry())
+            mount = calibration.mount if calibration else None
+            sinks: list[Any] = [stack.enter_context(CsvSink(outputs.detections_csv, mount=mount))]
             if outputs.recording is not None:
                 sinks.append(
                     stack.enter_context(
@@ -109,8 +125,9 @@ def survey(
                 )
             sinks.append(manifest)
             try:
+                frames = corrected_frames(source, calibration.depth_correction if calibration else None)
                 run(
-                    source, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats, prof.mass
+                    frames, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats, prof.mass
                 )
                 check_measured(stats, input_spec)
             except FieldsizeError as exc:

@@ -137,3 +137,15 @@ def test_record_without_camera(tmp_path):
 
 def test_live_survey_without_camera(tmp_path):
     assert_one_line_error(invoke("survey", "live", "-o", tmp_path / "o"), "no RealSense camera")
+
+
+def test_calibration_gate_warns_or_refuses(lab_recording, tmp_path, profile_dir):
+    gate = "calibration: {file: no-such-calibration.yaml, max_age_days: 30, on_problem: %s}\n"
+    (profile_dir / "warn.yaml").write_text(GOOD_PROFILE + gate % "warn")
+    result = invoke("survey", lab_recording, "-p", "warn", "-o", tmp_path / "w", "--quiet", "--max-frames", "1")
+    assert result.exit_code == 0, result.output
+    assert "warning:" in result.output and "no-such-calibration.yaml" in result.output
+    (profile_dir / "refuse.yaml").write_text(GOOD_PROFILE + gate % "refuse")
+    assert_one_line_error(
+        invoke("survey", lab_recording, "-p", "refuse", "-o", tmp_path / "r", "--quiet"), "no-such-calibration.yaml"
+    )

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from fieldsize import __version__
-from fieldsize.cli import bench, plugins, record, survey, synth
+from fieldsize.cli import bench, calibrate, plugins, record, survey, synth
 
 app = typer.Typer(
     name="fieldsize",
@@ -19,6 +19,7 @@ app.command("synth")(synth.synth_command)
 app.command("record")(record.record_command)
 app.add_typer(plugins.app, name="plugins")
 app.add_typer(bench.app, name="bench")
+app.add_typer(calibrate.app, name="calibrate")
 
 
 def _version(value: bool) -> None:

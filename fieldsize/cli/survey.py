@@ -112,5 +112,6 @@ def survey_command(
             on_start=on_start,
             max_frames=max_frames,
             rerun=False if no_rerun else None,
+            on_warning=lambda text: err_console.print(f"[yellow]warning:[/] {text}", emoji=False),
         )
     console.print(summary_table(stats, outputs))

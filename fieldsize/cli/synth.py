@@ -9,24 +9,54 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from fieldsize.cli.edge import console, err_console, handle_errors
+from fieldsize.errors import ConfigError
+
+
+def _triple_mm(text: str) -> tuple[float, float, float]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3:
+        raise ConfigError(f"--registration-error-mm: expected X,Y,Z in mm (e.g. 3,0,0), got '{text}'")
+    return values[0], values[1], values[2]
 
 
 @handle_errors
 def synth_command(
-    scenario: Annotated[str, typer.Argument(help="lab, field, row or wall.")],
+    scenario: Annotated[str, typer.Argument(help="lab, field, row, wall, board or ground.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="The .db3 recording to write (truth CSV and scene JSON beside it).")],
     frames: Annotated[int | None, typer.Option("--frames", "-n", min=1, help="Number of frames (default: the scenario's).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same recording.")] = 0,
+    focal_error_pct: Annotated[
+        float, typer.Option(help="Fault: the colour fx, fy WRITTEN to the recording are this % off.")] = 0.0,
+    depth_scale_error_pct: Annotated[
+        float, typer.Option(help="Fault: every reported depth is this % too long.")] = 0.0,
+    registration_error_mm: Annotated[
+        str, typer.Option(help="Fault: X,Y,Z mm added to the WRITTEN depth-to-colour translation.")] = "0,0,0",
+    height_mm: Annotated[
+        float | None, typer.Option(help="Mount (wall, ground): camera height above the ground, mm [800].")] = None,
+    pitch_deg: Annotated[float | None, typer.Option(help="Mount: pitch, < 0 looks down [-15].")] = None,
+    roll_deg: Annotated[
+        float | None, typer.Option(help="Mount: roll about the optical axis, > 0 lowers the right side [0].")] = None,
 ) -> None:
     """Render a synthetic scene through a D435-like depth model into a real .db3 recording."""
-    from fieldsize.synth import generate
+    from fieldsize.synth import CameraFaults, MountPose, generate
 
+    faults = CameraFaults(1.0 + focal_error_pct / 100.0, 1.0 + depth_scale_error_pct / 100.0,
+                          _triple_mm(registration_error_mm))
+    mount = None
+    if (height_mm, pitch_deg, roll_deg) != (None, None, None):
+        default = MountPose()
+        mount = MountPose(default.height_mm if height_mm is None else height_mm,
+                          default.pitch_deg if pitch_deg is None else pitch_deg,
+                          default.roll_deg if roll_deg is None else roll_deg)
     with Progress(
         TextColumn(f"[bold]synth {scenario}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
         console=err_console, transient=True,
     ) as bar:
         task = bar.add_task("synth", total=frames)
-        result = generate(scenario, out, frames=frames, seed=seed,
+        result = generate(scenario, out, frames=frames, seed=seed, faults=faults, mount=mount,
                           progress=lambda done, total: bar.update(task, completed=done, total=total))
     console.print(f"wrote {result.frames} frames, {result.fruit} fruit: {result.recording}")
     console.print(f"ground truth: {result.truth}")

@@ -15,6 +15,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
+import numpy as np
+
 from fieldsize.errors import SinkError, SourceError
 from fieldsize.types import Flag, FrameResult
 
@@ -38,6 +40,8 @@ COLUMNS: dict[str, int | None] = {
     "depth_valid_fraction": 3,
     "flags": None,
 }
+# Added after COLUMNS when the survey's calibration has a mount transform (world frame: see MountTransform).
+WORLD_COLUMNS: dict[str, int | None] = {"world_x_mm": 2, "world_y_mm": 2, "world_z_mm": 2}
 TEXT_COLUMNS = ("class_name", "flags")
 
 
@@ -46,10 +50,15 @@ def _number(value: float, decimals: int) -> str:
     return f"{value:.{decimals}f}" if math.isfinite(value) else ""
 
 
-def frame_rows(result: FrameResult) -> list[list[str]]:
-    """The CSV rows of one frame, in COLUMNS order, already formatted."""
+def frame_rows(result: FrameResult, mount: Any = None) -> list[list[str]]:
+    """The CSV rows of one frame, in COLUMNS order, already formatted.
+
+    With `mount` (a calibration MountTransform: `.apply(points_mm)`) the WORLD_COLUMNS follow.
+    """
     frame, det, samples, meas = result.frame, result.detections, result.samples, result.measurements
     flags = result.flags
+    columns = {**COLUMNS, **WORLD_COLUMNS} if mount is not None else COLUMNS
+    world = mount.apply(meas.center_mm) if mount is not None else np.full((len(result), 3), math.nan)
     rows = []
     for i in range(len(result)):
         values: dict[str, Any] = {
@@ -70,9 +79,12 @@ def frame_rows(result: FrameResult) -> list[list[str]]:
             "depth_mm": samples.depth_mm[i],
             "depth_valid_fraction": samples.valid_fraction[i],
             "flags": Flag.describe(int(flags[i])),
+            "world_x_mm": world[i, 0],
+            "world_y_mm": world[i, 1],
+            "world_z_mm": world[i, 2],
         }
         rows.append(
-            [values[name] if decimals is None else _number(values[name], decimals) for name, decimals in COLUMNS.items()]
+            [values[name] if decimals is None else _number(values[name], decimals) for name, decimals in columns.items()]
         )
     return rows
 
@@ -89,8 +101,9 @@ class CsvSink:
     Each frame's rows go out in one write followed by a flush, so an interrupt never leaves part of a frame.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, mount: Any = None) -> None:
         self.path = Path(path)
+        self.mount = mount
         self.rows_written = 0
         self._good_size = 0
         self._file: IO[str] | None = None
@@ -98,12 +111,12 @@ class CsvSink:
             self._file = open(self.path, "w", newline="", encoding="utf-8")
         except OSError as exc:
             raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        self._append(_csv_text([list(COLUMNS)]))
+        self._append(_csv_text([list(COLUMNS) + (list(WORLD_COLUMNS) if mount is not None else [])]))
 
     def write(self, result: FrameResult) -> None:
         if self._file is None:
             raise SinkError(f"cannot write {self.path}: the CSV sink is closed")
-        rows = frame_rows(result)
+        rows = frame_rows(result, self.mount)
         if rows:
             self._append(_csv_text(rows))
             self.rows_written += len(rows)
@@ -150,18 +163,22 @@ class CsvSink:
 
 
 def read_detections_csv(path: str | Path) -> list[dict[str, Any]]:
-    """The rows of a detections.csv: `frame` int, text columns str, every other column float (NaN if empty)."""
+    """The rows of a detections.csv: `frame` int, text columns str, every other column float (NaN if empty).
+
+    The world columns are read when the file has them.
+    """
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
-            if reader.fieldnames != list(COLUMNS):
+            names = reader.fieldnames or []
+            if names not in (list(COLUMNS), list(COLUMNS) + list(WORLD_COLUMNS)):
                 raise SourceError(f"{path}: not a fieldsize detections CSV (header {reader.fieldnames})")
             rows = []
             for line, raw in enumerate(reader, start=2):
                 try:
                     row: dict[str, Any] = {}
-                    for name in COLUMNS:
+                    for name in names:
                         cell = raw[name]
                         if name in TEXT_COLUMNS:
                             row[name] = cell

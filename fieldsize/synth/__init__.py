@@ -6,8 +6,11 @@ number the project reports is measured against that truth.
 """
 
 from fieldsize.synth.depth_model import DepthModel
+from fieldsize.synth.faults import CameraFaults
 from fieldsize.synth.generate import GenerateResult, generate, output_paths
+from fieldsize.synth.mount import MountPose
 from fieldsize.synth.scenarios import SCENARIOS
 from fieldsize.synth.truth import load_truth
 
-__all__ = ["SCENARIOS", "DepthModel", "GenerateResult", "generate", "load_truth", "output_paths"]
+__all__ = ["SCENARIOS", "CameraFaults", "DepthModel", "GenerateResult", "MountPose", "generate", "load_truth",
+           "output_paths"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import cv2
@@ -13,6 +14,8 @@ import numpy as np
 from fieldsize.errors import ConfigError
 from fieldsize.sources.rs_writer import RealSenseWriter
 from fieldsize.synth import depth_model as dm
+from fieldsize.synth.faults import CameraFaults
+from fieldsize.synth.mount import MountPose
 from fieldsize.synth.objects import Backdrop
 from fieldsize.synth.raycast import bounding_spheres, render
 from fieldsize.synth.rig import Pose, Rays, Rig, d435_rig
@@ -90,10 +93,14 @@ def generate(
     height: int = 480,
     progress: Callable[[int, int], None] | None = None,
     depth_model: dm.DepthModel | None = None,
+    faults: CameraFaults | None = None,
+    mount: MountPose | None = None,
 ) -> GenerateResult:
     """Write `<out>.db3` (colour and depth streams), `<out>.truth.csv` and `<out>.scene.json`.
 
     The same scenario, seed, size and frame count give the same truth bytes and the same pixels.
+    `faults` makes the camera wrong on purpose (see `CameraFaults`); `mount` places the camera above the
+    ground in the scenarios that take one (wall, ground).
     """
     spec = SCENARIOS.get(scenario)
     if spec is None:
@@ -103,10 +110,16 @@ def generate(
         raise ConfigError(f"frames: must be at least 1, got {count}")
     if width < 64 or height < 48:
         raise ConfigError(f"size: at least 64x48 pixels, got {width}x{height}")
+    if mount is not None and not spec.mountable:
+        mountable = ", ".join(name for name, s in SCENARIOS.items() if s.mountable)
+        raise ConfigError(f"mount: scenario '{scenario}' has no ground to mount over; use {mountable}")
     model = depth_model or dm.DepthModel()
+    faults = faults or CameraFaults()
     recording, truth_path, scene_path = output_paths(out)
     rig = d435_rig(width, height)
-    scene = spec.build(np.random.default_rng([seed, 0]), count, rig)
+    written = faults.written_rig(rig)
+    build = partial(spec.build, mount=mount) if spec.mountable else spec.build
+    scene = build(np.random.default_rng([seed, 0]), count, rig)
     rays = (Rays.of(rig.color), Rays.of(rig.depth))
     spheres = bounding_spheres(scene.objects)
 
@@ -114,26 +127,28 @@ def generate(
     truth = TruthWriter(truth_path)
     last: tuple[Pose, _Geometry] | None = None
     try:
-        with RealSenseWriter(recording, rig.color, rig.depth, rig.depth_to_color, DEPTH_SCALE_M, FPS) as writer:
+        with RealSenseWriter(recording, written.color, written.depth, written.depth_to_color, DEPTH_SCALE_M,
+                             FPS) as writer:
             for i, pose in enumerate(scene.poses):
                 if last is None or not pose.same_as(last[0]):
                     last = (pose, _render_geometry(scene, spheres, pose, rig, rays, model))
                 geometry = last[1]
                 rng = np.random.default_rng([seed, 1, i])
                 colour = _sensor_image(geometry.colour, geometry.colour_noise_sigma, rng)
-                depth = dm.measure(model, geometry.depth, rig.depth.fx, DEPTH_SCALE_M, rng)
+                # Quantising to units of DEPTH_SCALE_M / depth_scale reports every depth that much too long.
+                depth = dm.measure(model, geometry.depth, rig.depth.fx, DEPTH_SCALE_M / faults.depth_scale, rng)
                 writer.write(colour, depth, i / FPS)
                 truth.write([{**row, "frame": i} for row in geometry.truth])
                 if progress is not None:
                     progress(i + 1, count)
     finally:
         truth.close()
-    _write_scene(scene_path, scenario, seed, count, rig, model, scene)
+    _write_scene(scene_path, scenario, seed, count, rig, written, faults, model, scene)
     return GenerateResult(recording, truth_path, scene_path, count, len(truth.fruit_ids))
 
 
-def _write_scene(path: Path, scenario: str, seed: int, frames: int, rig: Rig, model: dm.DepthModel,
-                 scene: Scene) -> None:
+def _write_scene(path: Path, scenario: str, seed: int, frames: int, rig: Rig, written: Rig, faults: CameraFaults,
+                 model: dm.DepthModel, scene: Scene) -> None:
     per_frame = []
     for i, pose in enumerate(scene.poses):
         entry: dict[str, object] = {"frame": i, "timestamp_s": i / FPS, "color_camera_pose": pose.to_dict()}
@@ -148,7 +163,12 @@ def _write_scene(path: Path, scenario: str, seed: int, frames: int, rig: Rig, mo
         "frames": frames,
         "fps": FPS,
         "depth_scale_m": DEPTH_SCALE_M,
-        **rig.to_dict(),
+        **written.to_dict(),  # the calibration the recording states
+        "true_color_intrinsics": rig.color.to_dict(),  # what rendered it
+        "true_depth_to_color": rig.depth_to_color.to_dict(),
+        "faults": faults.to_dict(),
+        "mount": None if scene.mount is None else scene.mount.to_dict(),
+        **scene.top_level,
         "depth_model": model.to_dict(),
         "lighting": scene.lighting.to_dict(),
         "colour_motion_blur_px": scene.motion_blur_px,

@@ -218,15 +218,17 @@ class Stem:
 
 @dataclass(frozen=True, eq=False)
 class Backdrop:
-    """An unbounded textured plane: the wall behind a lab scene, far foliage, or a calibration target.
+    """A textured plane: the wall behind a lab scene, far foliage, the ground, or a calibration target.
 
     `axis1` is the in-plane direction of the texture's u axis; the texture's v runs along normal x axis1.
+    Unbounded unless `half_extent_mm` (along axis1, axis2) makes it a rectangle centred on `point` (a plate).
     """
 
     point: np.ndarray
     normal_vector: np.ndarray  # unit, pointing away from the cameras
     axis1: np.ndarray
     texture: PlaneTexture
+    half_extent_mm: tuple[float, float] | None = None
     kind = "backdrop"
 
     @cached_property
@@ -234,7 +236,9 @@ class Backdrop:
         return np.cross(self.normal_vector, self.axis1)
 
     def bounding_sphere(self) -> tuple[np.ndarray, float]:
-        return self.point, np.inf
+        if self.half_extent_mm is None:
+            return self.point, np.inf
+        return self.point, float(np.hypot(*self.half_extent_mm))
 
     def in_camera(self, r: np.ndarray, t: np.ndarray) -> Backdrop:
         return replace(self, point=r @ self.point + t, normal_vector=r @ self.normal_vector, axis1=r @ self.axis1)
@@ -243,13 +247,24 @@ class Backdrop:
         n = self.normal_vector
         with np.errstate(divide="ignore", invalid="ignore"):
             z = float(n @ self.point) / (n[0] * x + n[1] * y + n[2])
-        return np.where(z > 0, z, np.nan)
+            hit = z > 0
+            if self.half_extent_mm is not None:
+                for axis, half in zip((self.axis1, self.axis2), self.half_extent_mm, strict=True):
+                    along = z * (axis[0] * x + axis[1] * y + axis[2]) - float(axis @ self.point)
+                    hit &= np.abs(along) <= half
+        return np.where(hit, z, np.nan)
 
     def normal(self, p: np.ndarray) -> np.ndarray:
         return np.broadcast_to(self.normal_vector, p.shape)
 
     def image_box(self, intr: CameraIntrinsics) -> Box | None:
-        return (-0.5, -0.5, intr.width - 0.5, intr.height - 0.5)
+        whole = (-0.5, -0.5, intr.width - 0.5, intr.height - 0.5)
+        if self.half_extent_mm is None:
+            return whole
+        a, b = self.half_extent_mm
+        corners = np.array([self.point + sa * a * self.axis1 + sb * b * self.axis2 for sa in (-1, 1) for sb in (-1, 1)])
+        box = _project_box(intr, corners)
+        return whole if box is None else box  # a plate reaching behind the camera: cast the whole image
 
 
 SceneObject = Fruit | Leaf | Stem | Backdrop

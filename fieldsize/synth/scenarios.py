@@ -1,7 +1,9 @@
-"""The four scenes: a controlled lab, a plant in the field, a camera driven along a row, a calibration wall.
+"""The scenes: a controlled lab, a plant in the field, a camera driven along a row, and the calibration
+targets: a depth wall, a ChArUco board, the ground under a mounted camera.
 
-Each builder takes a random generator, the frame count and the rig and returns a `Scene`: static world
-objects (mm; x right, y down, z away from the camera at the start) and the colour camera's pose per frame.
+Each builder takes a random generator, the frame count and the rig (and, where `Scenario.mountable`, a
+`MountPose` keyword) and returns a `Scene`: static world objects (mm; x right, y down, z away from the camera
+at the start) and the colour camera's pose per frame.
 """
 
 from __future__ import annotations
@@ -14,10 +16,11 @@ from typing import Any
 import numpy as np
 
 from fieldsize.synth import plants
+from fieldsize.synth.mount import MOUNT_TO_SCENE, MountPose
 from fieldsize.synth.objects import Backdrop, Fruit, SceneObject
 from fieldsize.synth.rig import Pose, Rig
 from fieldsize.synth.shading import Lighting
-from fieldsize.synth.texture import foliage, plain_board, speckle_target
+from fieldsize.synth.texture import charuco_plate, foliage, plain_board, soil, speckle_target
 
 FPS = 30
 
@@ -31,6 +34,8 @@ class Scene:
     motion_blur_px: float = 0.0  # horizontal smear of the colour image (the colour camera's exposure)
     frame_info: list[dict[str, Any]] = field(default_factory=list)  # per-frame extras for the scene JSON
     info: dict[str, Any] = field(default_factory=dict)
+    top_level: dict[str, Any] = field(default_factory=dict)  # extra top-level scene JSON keys (the board spec)
+    mount: MountPose | None = None
 
     @property
     def fruit(self) -> list[Fruit]:
@@ -41,7 +46,8 @@ class Scene:
 class Scenario:
     description: str
     default_frames: int
-    build: Callable[[np.random.Generator, int, Rig], Scene]
+    build: Callable[..., Scene]  # (rng, frames, rig), plus mount=MountPose | None where mountable
+    mountable: bool = False
 
 
 def _light(x: float, y: float, z: float, ambient: float, diffuse: float,
@@ -271,34 +277,133 @@ def _rotation_x(angle: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
+def _rotation_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _plane_in_camera(pose: Pose, plane: Backdrop) -> tuple[np.ndarray, float]:
+    """(unit normal pointing away from the camera, distance mm) with n . p = distance on the plane."""
+    r, t = pose.world_to_camera()
+    normal = r @ plane.normal_vector
+    return normal, float(normal @ (r @ plane.point + t))
+
+
+def _ground(rng: np.random.Generator, below_mm: float) -> Backdrop:
+    """Flat soil `below_mm` under the world origin (world y points down)."""
+    return Backdrop(np.array([0.0, below_mm, 0.0]), np.array([0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0]),
+                    soil(rng, (6000.0, 6000.0)))
+
+
 WALL_DISTANCES_MM = (400.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0, 2000.0)
 WALL_TILTS_DEG = (0.0, 15.0, 30.0)
 
 
-def build_wall(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
+def build_wall(rng: np.random.Generator, frames: int, rig: Rig, mount: MountPose | None = None) -> Scene:
     """A speckle target filling the view at each distance (on the optical axis) and tilt about the vertical.
 
     Poses run tilt by tilt, each through all distances; with fewer frames than poses the first ones are used,
-    with more each pose is held for several frames (new noise each frame).
+    with more each pose is held for several frames (new noise each frame). With a mount the camera is also
+    pitched and rolled and stands `height_mm` above flat ground (seen below the wall where it is near enough);
+    the plane's tilt_deg is then the angle between its normal and the optical axis.
     """
     target = Backdrop(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
                       speckle_target(rng, (2400.0, 2400.0)))
+    objects: list[SceneObject] = [target]
+    level = np.eye(3)
+    if mount is not None:
+        objects.append(_ground(rng, mount.height_mm))
+        level = mount.scene_rotation()
     settings = [(d, t) for t in WALL_TILTS_DEG for d in WALL_DISTANCES_MM]
     poses, info = [], []
     for i in range(frames):
         k = i if frames <= len(settings) else i * len(settings) // frames
         distance, tilt = settings[k]
         theta = math.radians(tilt)
-        camera_to_world = _rotation_y(theta).T  # the plane normal seen from the camera is (sin t, 0, cos t)
-        centre = np.array([173.0 * k, 61.0 * k, -distance * math.cos(theta)])
+        camera_to_world = _rotation_y(theta).T @ level  # level: the plane normal seen is (sin t, 0, cos t)
+        centre = np.array([173.0 * k, 61.0 * k if mount is None else 0.0, -distance * math.cos(theta)])
         pose = Pose(camera_to_world, centre)
-        r, t = pose.world_to_camera()
-        normal = r @ target.normal_vector
-        plane_distance = float(normal @ (r @ target.point + t))
+        normal, plane_distance = _plane_in_camera(pose, target)
         poses.append(pose)
+        seen_tilt = tilt if mount is None else float(np.degrees(np.arccos(normal[2])))
         info.append({"plane": {"normal": normal.tolist(), "distance_mm": plane_distance,
-                               "z_on_axis_mm": plane_distance / normal[2], "tilt_deg": tilt}})
-    return Scene([target], poses, _light(0.0, -0.3, -1.0, 0.4, 0.6), exposure=1.0, frame_info=info)
+                               "z_on_axis_mm": plane_distance / normal[2], "tilt_deg": seen_tilt}})
+    return Scene(objects, poses, _light(0.0, -0.3, -1.0, 0.4, 0.6), exposure=1.0, frame_info=info, mount=mount)
+
+
+def build_ground(rng: np.random.Generator, frames: int, rig: Rig, mount: MountPose | None = None) -> Scene:
+    """A mounted camera (default `MountPose()`) over flat soil with sparse grass, foliage far ahead; static.
+
+    World origin on the ground below the camera; each frame's 'plane' is the ground in the colour camera
+    frame (normal pointing down, away from the camera; distance = the mount height).
+    """
+    mount = mount or MountPose()
+    ground = _ground(rng, 0.0)
+    back_z = rng.uniform(4500.0, 6500.0)
+    objects: list[SceneObject] = [ground, _backdrop(back_z, foliage(rng, (4000.0, 2400.0), mm_per_px=4.0))]
+    pose = Pose(mount.scene_rotation(), MOUNT_TO_SCENE @ np.array([0.0, 0.0, mount.height_mm]))
+    normal, distance = _plane_in_camera(pose, ground)
+    plane = {"normal": normal.tolist(), "distance_mm": distance,
+             "z_on_axis_mm": distance / normal[2] if normal[2] > 0 else None,
+             "tilt_deg": float(np.degrees(np.arccos(normal[2])))}
+    return Scene(objects, [pose] * frames, _light(0.25, -1.0, -0.35, 0.45, 0.6, (1.0, 0.98, 0.92)),
+                 frame_info=[{"plane": plane}] * frames, info={"backdrop_z_mm": back_z}, mount=mount)
+
+
+BOARD_SQUARES = (7, 5)
+BOARD_SQUARE_MM = 40.0
+BOARD_MARKER_MM = 30.0
+BOARD_DICTIONARY = "DICT_5X5_100"
+BOARD_PLATE_MARGIN_MM = 15.0
+BOARD_DISTANCES_MM = (400.0, 1200.0)
+BOARD_MAX_TILT_DEG = 40.0
+
+
+def build_board(rng: np.random.Generator, frames: int, rig: Rig) -> Scene:
+    """A ChArUco board on a white plate, one pose per frame: 400-1200 mm, tilted, anywhere in the view.
+
+    The world is the board's frame (OpenCV's object points: origin at the board's top-left outer corner,
+    x along the squares' columns, y down the rows, z into the board); a wall stands 500-900 mm behind it.
+    """
+    size = (BOARD_SQUARES[0] * BOARD_SQUARE_MM, BOARD_SQUARES[1] * BOARD_SQUARE_MM)
+    half = (size[0] / 2 + BOARD_PLATE_MARGIN_MM, size[1] / 2 + BOARD_PLATE_MARGIN_MM)
+    texture = charuco_plate(BOARD_SQUARES, BOARD_SQUARE_MM, BOARD_MARKER_MM, BOARD_DICTIONARY, BOARD_PLATE_MARGIN_MM)
+    centre = np.array([size[0] / 2, size[1] / 2, 0.0])
+    forward, right = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+    plate = Backdrop(centre, forward, right, texture, half_extent_mm=half)
+    wall = Backdrop(centre + rng.uniform(500.0, 900.0) * forward, forward, right, plain_board(rng, (4000.0, 3200.0)))
+    distances = rng.permutation(np.linspace(*BOARD_DISTANCES_MM, frames))
+    poses, info = [], []
+    for distance in distances:
+        rotation, origin = _board_pose(rng, rig, half, centre, float(distance))
+        poses.append(Pose(rotation.T, -rotation.T @ origin))
+        info.append({"board_pose": {"rotation": rotation.tolist(), "translation_mm": origin.tolist()}})
+    spec = {"kind": "charuco", "squares": list(BOARD_SQUARES), "square_mm": BOARD_SQUARE_MM,
+            "marker_mm": BOARD_MARKER_MM, "dictionary": BOARD_DICTIONARY, "plate_margin_mm": BOARD_PLATE_MARGIN_MM,
+            "frame": "origin at the top-left outer corner, x along the columns, y down the rows, z into the "
+                     "board (cv2.aruco.CharucoBoard object points, mm); board_pose: p_color = R p_board + t"}
+    return Scene([plate, wall], poses, _light(-0.3, -0.4, -1.0, 0.45, 0.55), frame_info=info, top_level={"board": spec})
+
+
+def _board_pose(rng: np.random.Generator, rig: Rig, half: tuple[float, float], centre: np.ndarray,
+                distance: float) -> tuple[np.ndarray, np.ndarray]:
+    """(R, t), p_color = R p_board + t: a random tilt and spot in the view with the whole plate inside it."""
+    c = rig.color
+    corners = np.array([[sx * half[0], sy * half[1], 0.0] for sx in (-1, 1) for sy in (-1, 1)])
+    margin = 0.02 * c.width
+    tilt = math.radians(BOARD_MAX_TILT_DEG)
+    rotation, middle = np.eye(3), _pixel_point(rig, c.cx, c.cy, distance)
+    for _ in range(500):
+        candidate = (_rotation_z(rng.uniform(-0.35, 0.35)) @ _rotation_y(rng.uniform(-tilt, tilt))
+                     @ _rotation_x(rng.uniform(-tilt, tilt)))
+        spot = _random_point(rng, rig, (0.12, 0.88), distance)
+        pts = corners @ candidate.T + spot
+        u = c.fx * pts[:, 0] / pts[:, 2] + c.cx
+        v = c.fy * pts[:, 1] / pts[:, 2] + c.cy
+        if u.min() > margin and v.min() > margin and u.max() < c.width - 1 - margin and v.max() < c.height - 1 - margin:
+            rotation, middle = candidate, spot
+            break
+    return rotation, middle - rotation @ centre
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -309,5 +414,9 @@ SCENARIOS: dict[str, Scenario] = {
     "row": Scenario("camera driven along a greenhouse row at 0.3-0.5 m/s, plants 0.6-0.75 m away, fruit "
                     "entering and leaving the view", 300, build_row),
     "wall": Scenario("a speckle target at 400-2000 mm and 0-30 deg tilt for depth checks; no fruit",
-                     2 * len(WALL_DISTANCES_MM) * len(WALL_TILTS_DEG), build_wall),
+                     2 * len(WALL_DISTANCES_MM) * len(WALL_TILTS_DEG), build_wall, mountable=True),
+    "board": Scenario("a 7x5 ChArUco board (40 mm squares) at 400-1200 mm, tilted up to 40 deg, across the view, "
+                      "one pose per frame, for intrinsics and registration checks; no fruit", 24, build_board),
+    "ground": Scenario("a camera mounted above flat ground (default 800 mm, pitch -15 deg), foliage far ahead, "
+                       "for the mount check; no fruit", 10, build_ground, mountable=True),
 }

@@ -134,18 +134,19 @@ def shade(view: View, lighting: Lighting, world_to_camera: np.ndarray) -> np.nda
 
 def _shade_backdrop(view: View, index: int, obj: Backdrop, light: np.ndarray, lighting: Lighting,
                     image: np.ndarray) -> None:
-    mask = view.ids == index
-    if not mask.any():
+    roi = view.rois.get(index)  # the whole image, or a plate's block
+    if roi is None:
         return
-    x, y = view.rays.grid(slice(None), slice(None))
-    z = np.where(mask, view.z, 0.0).astype(np.float32)
+    mask = view.ids[roi] == index
+    x, y = view.rays.grid(*roi)
+    z = np.where(mask, view.z[roi], 0.0).astype(np.float32)
     plane_coordinates = []
     for axis in (obj.axis1, obj.axis2):  # (p - point) . axis with p = z (x, y, 1)
         along_ray = (axis[0] * x + axis[1] * y + axis[2]).astype(np.float32)
         plane_coordinates.append(z * along_ray - np.float32(obj.point @ axis))
     tex = obj.texture.sample(*plane_coordinates)
     lambert = lighting.ambient + lighting.diffuse * max(float(-obj.normal_vector @ light), 0.0)
-    np.copyto(image, tex * (lambert * np.asarray(lighting.colour, np.float32)), where=mask[..., None])
+    np.copyto(image[roi], tex * (lambert * np.asarray(lighting.colour, np.float32)), where=mask[..., None])
 
 
 def specular_map(view: View, lighting: Lighting, world_to_camera: np.ndarray) -> np.ndarray:

@@ -81,3 +81,43 @@ def speckle_target(rng: np.random.Generator, size_mm: tuple[float, float], mm_pe
     n = value_noise(rng, (h, w), [(16, 1.0), (7, 0.8), (4, 0.4)])
     grey = cv2.GaussianBlur(np.where(n > 0.0, 0.85, 0.12).astype(np.float32), (0, 0), 1.0)
     return PlaneTexture(grey, (-size_mm[0] / 2, -size_mm[1] / 2), mm_per_px)
+
+
+def charuco_plate(squares: tuple[int, int], square_mm: float, marker_mm: float, dictionary: str,
+                  margin_mm: float, mm_per_px: float = 0.5) -> PlaneTexture:
+    """A printed ChArUco board (OpenCV's own image of it) on a white plate `margin_mm` wider on each side.
+
+    Plane coordinates are centred on the plate; texel i covers [i, i + 1) * mm_per_px from its edge, so
+    the board's corners fall exactly where OpenCV's object points put them.
+    """
+    from cv2 import aruco
+
+    board = aruco.CharucoBoard(squares, square_mm, marker_mm, aruco.getPredefinedDictionary(getattr(aruco, dictionary)))
+    board_px = (round(squares[0] * square_mm / mm_per_px), round(squares[1] * square_mm / mm_per_px))
+    margin_px = round(margin_mm / mm_per_px)
+    printed = board.generateImage(board_px, marginSize=0, borderBits=1)
+    plate = cv2.copyMakeBorder(printed, margin_px, margin_px, margin_px, margin_px, cv2.BORDER_CONSTANT, value=255)
+    ink, paper = 0.06, 0.86
+    grey = (ink + (paper - ink) * (plate.astype(np.float32) / 255.0)).astype(np.float32)
+    grey = cv2.GaussianBlur(grey, (0, 0), 0.6)  # print and texel softness; keeps far views from aliasing
+    h, w = grey.shape
+    return PlaneTexture(grey, (-w * mm_per_px / 2 + mm_per_px / 2, -h * mm_per_px / 2 + mm_per_px / 2), mm_per_px)
+
+
+def soil(rng: np.random.Generator, size_mm: tuple[float, float], mm_per_px: float = 4.0) -> PlaneTexture:
+    """Bare brown soil with clods and pebbles, sparse grass tufts: the ground under a mounted camera."""
+    w, h = int(size_mm[0] / mm_per_px), int(size_mm[1] / mm_per_px)
+    clods = value_noise(rng, (h, w), [(40, 1.0), (10, 0.6), (3, 0.5)])
+    img = np.array([0.36, 0.27, 0.18], np.float32)[None, None, :] * np.clip(1.0 + 0.22 * clods, 0.4, 1.6)[..., None]
+    for _ in range(int(w * h / 400)):  # pebbles
+        x, y = rng.uniform((0, 0), (w, h))
+        grey = float(rng.uniform(0.35, 0.6))
+        cv2.circle(img, (int(x), int(y)), int(rng.integers(1, 3)), (grey, grey * 0.95, grey * 0.88), -1, cv2.LINE_AA)
+    for _ in range(int(w * h / 900)):  # grass tufts: a few blades from one point
+        x, y = rng.uniform((0, 0), (w, h))
+        green = tuple(float(c) for c in np.array([0.22, 0.42, 0.12]) * rng.uniform(0.6, 1.3))
+        for angle in rng.uniform(-0.6, 0.6, int(rng.integers(3, 7))):
+            length = rng.uniform(6.0, 16.0)
+            tip = (int(x + length * np.sin(angle)), int(y - length * np.cos(angle)))
+            cv2.line(img, (int(x), int(y)), tip, green, 1, cv2.LINE_AA)
+    return PlaneTexture(np.clip(img, 0, 1), (-size_mm[0] / 2, -size_mm[1] / 2), mm_per_px)

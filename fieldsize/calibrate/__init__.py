@@ -1,0 +1,1 @@
+"""Calibration checks (`fieldsize calibrate ...`): one module per check, sharing report.py."""
