@@ -374,3 +374,25 @@ def test_cli_depth_quality_and_mount(wall: Path, tmp_path: Path) -> None:
     cal = tmp_path / "cal.yaml"
     mount = runner.invoke(app, ["calibrate", "mount", str(wall), "--max-frames", "1", "--save", str(cal)])
     assert mount.exit_code == 2 and not cal.exists()
+
+
+def test_a_check_logs_its_frames_and_report_to_rerun(tmp_path):
+    from typer.testing import CliRunner
+
+    from fieldsize.cli.app import app
+    from fieldsize.sinks import read_rrd_summary
+    from fieldsize.synth import generate
+
+    rec = generate("wall", tmp_path / "wall.db3", frames=4, seed=0).recording
+    rrd = tmp_path / "dq.rrd"
+    result = CliRunner().invoke(app, ["calibrate", "depth-quality", str(rec), "--rrd", str(rrd), "--report",
+                                      str(tmp_path / "dq.json")])
+    assert result.exit_code in (0, 2), result.output
+    summary = read_rrd_summary(rrd)
+    assert summary["frames"] == 4 and summary["camera"]["width"] == 640
+    import rerun as rr
+
+    store = rr.chunk.RrdReader(rrd).stream().collect()
+    table = store.reader(index=None, contents=["/calibration/report"]).to_arrow_table()
+    text = table.column("/calibration/report:TextDocument:text").to_pylist()[0][0]
+    assert text.startswith("# depth-quality: ") and "plane_rms_mm" in text

@@ -19,8 +19,9 @@ from fieldsize.types import CameraIntrinsics
 
 MIN_VIEWS = 8
 MIN_CORNERS = 6
-# k3 is left at zero: with tens of views of a small board it trades off against the focal length.
-CALIBRATION_FLAGS = cv2.CALIB_FIX_K3
+# k1 and k2 only, no tangential terms: what seed 002 calibrated with (MATLAB defaults), and the most a
+# couple of dozen board views pin down without trading focal length against distortion.
+CALIBRATION_FLAGS = cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST
 
 
 def detect_views(images: Iterable[tuple[str, np.ndarray]], spec: BoardSpec) -> tuple[list[BoardView], tuple[int, int]]:

@@ -14,9 +14,15 @@ from pydantic import ValidationError
 from rich.table import Table
 
 from fieldsize.calibrate import autocal
+from fieldsize.calibrate import depth_quality as _dq
+from fieldsize.calibrate import distance as _distance
+from fieldsize.calibrate import mount as _mount
+from fieldsize.calibrate.calibration_file import load_calibration, update_calibration
+from fieldsize.calibrate.plane import parse_roi
 from fieldsize.calibrate.board import BoardSpec, parse_squares
 from fieldsize.calibrate.intrinsics import check_intrinsics, detect_views
 from fieldsize.calibrate.registration import check_registration
+from fieldsize.calibrate.recording import log_check
 from fieldsize.calibrate.report import CheckReport
 from fieldsize.cli.edge import console, handle_errors
 from fieldsize.errors import SourceError
@@ -96,10 +102,15 @@ def _load_expected(path: Path) -> CameraIntrinsics:
         raise SourceError(f"{path}: not a camera.yaml with a 'color' section ({first})") from None
 
 
-def _finish(report: CheckReport, report_path: Path | None) -> None:
+def _finish(
+    report: CheckReport, report_path: Path | None, rrd_path: Path | None = None, inputs: list[str] | None = None
+) -> None:
     print_report(report)
     if report_path is not None:
         report.write(report_path)
+    if rrd_path is not None:
+        log_check(rrd_path, report, inputs or [])
+        console.print(f"recording: {rrd_path}")
     if report.status == "fail":
         raise typer.Exit(2)
 
@@ -110,6 +121,7 @@ _SQUARE_MM = typer.Option(40.0, "--square-mm", help="square side (mm)")
 _MARKER_MM = typer.Option(30.0, "--marker-mm", help="ChArUco marker side (mm)")
 _DICTIONARY = typer.Option("DICT_5X5_100", "--dictionary", help="ChArUco ArUco dictionary")
 _REPORT = typer.Option(None, "--report", help="write the report as JSON here")
+_RRD = typer.Option(None, "--rrd", help="log the target frames and the report to this Rerun recording")
 _VIEW_INPUTS = typer.Argument(..., help="images, folders of images, or recordings showing the board")
 _EXPECTED = typer.Option(None, "--expected", help="camera.yaml to compare with (default: the recording's stored "
                                                  "intrinsics)")
@@ -122,7 +134,7 @@ def intrinsics_command(
     expected: Path | None = _EXPECTED,
     max_views: int = typer.Option(40, "--max-views", min=8, help="use at most this many views, evenly spread"),
     board: str = _BOARD, squares: str = _SQUARES, square_mm: float = _SQUARE_MM, marker_mm: float = _MARKER_MM,
-    dictionary: str = _DICTIONARY, report_path: Path | None = _REPORT,
+    dictionary: str = _DICTIONARY, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Calibrate the colour camera from board views; compare with the stored intrinsics."""
     spec = _board_options(board, squares, square_mm, marker_mm, dictionary)
@@ -132,7 +144,7 @@ def intrinsics_command(
     views, size = detect_views(images, spec)
     if len(views) > max_views:
         views = [views[i] for i in np.linspace(0, len(views) - 1, max_views).round().astype(int)]
-    _finish(check_intrinsics(views, size, stored, ", ".join(inputs), spec), report_path)
+    _finish(check_intrinsics(views, size, stored, ", ".join(inputs), spec), report_path, rrd_path, inputs)
 
 
 @app.command("registration")
@@ -142,13 +154,13 @@ def registration_command(
     max_frames: int = typer.Option(30, "--max-frames", min=1, help="use the first N frames that show the board"),
     plate_margin_mm: float = typer.Option(0.0, "--plate-margin-mm", help="plain border of the board's plate (mm)"),
     board: str = _BOARD, squares: str = _SQUARES, square_mm: float = _SQUARE_MM, marker_mm: float = _MARKER_MM,
-    dictionary: str = _DICTIONARY, report_path: Path | None = _REPORT,
+    dictionary: str = _DICTIONARY, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Colour-to-depth registration error (px, mm) and plane agreement from a board seen in both."""
     spec = replace(_board_options(board, squares, square_mm, marker_mm, dictionary), plate_margin_mm=plate_margin_mm)
     with open_source(input) as source:
         report = check_registration(source.frames(), spec, input, max_frames)
-    _finish(report, report_path)
+    _finish(report, report_path, rrd_path, [input])
 
 
 _SERIAL = typer.Option(None, "--serial", help="the camera's serial number (default: the only one)")
@@ -182,11 +194,6 @@ def tare_command(
 
 
 # --- depth-quality, distance, mount ---------------------------------------------------------------------
-from fieldsize.calibrate import depth_quality as _dq
-from fieldsize.calibrate import distance as _distance
-from fieldsize.calibrate import mount as _mount
-from fieldsize.calibrate.calibration_file import load_calibration, update_calibration
-from fieldsize.calibrate.plane import parse_roi
 
 _MAX_FRAMES = typer.Option(30, "--max-frames", min=1, help="use at most this many frames per input")
 _SAVE = typer.Option(None, "--save", help="merge the result into this calibration file (YAML, or .json)")
@@ -203,13 +210,13 @@ def depth_quality_command(
     distance_mm: float | None = typer.Option(None, "--distance-mm", help="true distance to the target"),
     roi: str = typer.Option("0.3,0.3,0.7,0.7", "--roi", help="x0,y0,x1,y1 as fractions of the image"),
     baseline_mm: float = typer.Option(_dq.D435_BASELINE_MM, "--baseline-mm", help="stereo baseline"),
-    max_frames: int = _MAX_FRAMES, report_path: Path | None = _REPORT,
+    max_frames: int = _MAX_FRAMES, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Fill rate, plane RMS, sub-pixel RMS, Z accuracy and tilt on a flat target (Intel's Depth Quality Tool)."""
     region = parse_roi(roi)
     with open_source(input_spec) as source:
         report = _dq.check_depth_quality(source, distance_mm, input_spec, region, baseline_mm, max_frames)
-    _finish(report, report_path)
+    _finish(report, report_path, rrd_path, [input_spec])
 
 
 _DISTANCE_INPUTS = typer.Argument(..., metavar="INPUT[:MM]...",
@@ -222,7 +229,7 @@ def distance_command(
     inputs: list[str] = _DISTANCE_INPUTS,
     roi: str = typer.Option("0.3,0.3,0.7,0.7", "--roi", help="x0,y0,x1,y1 as fractions of the image"),
     max_frames: int = typer.Option(100, "--max-frames", min=1, help="use at most this many frames per input"),
-    save: Path | None = _SAVE, report_path: Path | None = _REPORT,
+    save: Path | None = _SAVE, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Slope, bias, R2 and bias-corrected RMSE over known distances; --save stores the depth correction."""
     region = parse_roi(roi)
@@ -237,7 +244,7 @@ def distance_command(
     if save is not None:
         update_calibration(save, "distance", report.status, camera,
                            depth_correction=report.details["depth_correction"])
-    _finish(report, report_path)
+    _finish(report, report_path, rrd_path, [_distance.parse_input(spec)[0] for spec in inputs])
 
 
 @app.command("mount")
@@ -246,7 +253,7 @@ def mount_command(
     input_spec: str = typer.Argument(..., metavar="INPUT", help="recording, folder or 'live' seeing the ground"),
     roi: str = typer.Option("0,0.5,1,1", "--roi", help="x0,y0,x1,y1 where the ground is (fractions)"),
     max_frames: int = typer.Option(10, "--max-frames", min=1, help="use at most this many frames"),
-    save: Path | None = _SAVE, report_path: Path | None = _REPORT,
+    save: Path | None = _SAVE, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Camera height, pitch and roll from the ground plane; --save stores the camera-to-world transform.
 
@@ -258,4 +265,4 @@ def mount_command(
         report, mount = _mount.check_mount(source, input_spec, region, max_frames, correction=correction)
     if save is not None and mount is not None:
         update_calibration(save, "mount", report.status, camera, mount=mount.model_dump())
-    _finish(report, report_path)
+    _finish(report, report_path, rrd_path, [input_spec])

@@ -1,0 +1,55 @@
+"""A check's Rerun recording: the frames it looked at (colour, depth, camera) and its report.
+
+Frames go through the survey's own RerunSink, so a check's recording opens in the same viewer layout
+as a survey's; the report is a static Markdown table at `calibration/report` and JSON at
+`calibration/report.json`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from fieldsize.calibrate.report import CheckReport
+from fieldsize.errors import SourceError
+from fieldsize.sinks import RerunSink
+from fieldsize.sources import open_source
+from fieldsize.types import DepthSamples, Detections, FrameResult, Measurements
+
+MAX_FRAMES_PER_INPUT = 30
+
+
+def report_markdown(report: CheckReport) -> str:
+    lines = [f"# {report.check}: {report.status}", "", f"input: {report.input}", "",
+             "| metric | value | unit | status | limit |", "|---|---:|---|---|---|"]
+    for m in report.metrics:
+        value = f"{m.value:.4g}" if isinstance(m.value, float) else str(m.value)
+        lines.append(f"| {m.name} | {value} | {m.unit} | {m.status} | {m.limit} |")
+    return "\n".join(lines) + "\n"
+
+
+def _recorded_inputs(inputs: list[str]) -> list[str]:
+    """Inputs that can be played again: recordings and folders (not a live camera, not loose images)."""
+    out = []
+    for spec in inputs:
+        path = Path(spec)
+        if spec != "live" and (path.is_dir() or path.suffix in (".db3", ".bag")):
+            out.append(spec)
+    return out
+
+
+def log_check(path: Path, report: CheckReport, inputs: list[str], max_frames: int = MAX_FRAMES_PER_INPUT) -> None:
+    """Write `path`: the first frames of each replayable input, then the report."""
+    with RerunSink(path, application_id="fieldsize-calibrate") as sink:
+        for spec in _recorded_inputs(inputs):
+            try:
+                with open_source(spec) as source:
+                    for n, frame in enumerate(source):
+                        if n >= max_frames:
+                            break
+                        sink.write(FrameResult(frame, Detections.empty(), DepthSamples.empty(), Measurements.empty()))
+            except SourceError:
+                continue  # the check itself already reported what was wrong with this input
+        sink.log_static_text("calibration/report", report_markdown(report), media_type="text/markdown")
+        sink.log_static_text("calibration/report.json", json.dumps(report.to_dict(), indent=2),
+                             media_type="text/plain")
