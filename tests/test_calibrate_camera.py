@@ -315,3 +315,14 @@ def test_synth_wrong_focal_and_wrong_extrinsic_fail(tmp_path: Path) -> None:
     report = check_registration(frames, spec, "synth")
     assert report.value("alignment_dx_px") > 4.0
     assert report.status == "fail"
+
+
+@pytest.mark.parametrize("error_mm", [(5.0, 0.0, 0.0), (0.0, 5.0, 0.0)])
+def test_synth_registration_error_is_measured_in_mm_whatever_the_distance(tmp_path: Path, error_mm) -> None:
+    _, camera_faults = _synth_board()
+    spec, frames = _synth_frames(tmp_path, camera_faults(extrinsic_error_mm=error_mm))
+    report = check_registration(frames, spec, "synth")
+    # A 5 mm translation error moves depth by f * 5 / z pixels: 3-8 px over the board's 400-1200 mm, but
+    # 5 mm at every distance.
+    assert report.value("alignment_error_mm") == pytest.approx(5.0, abs=0.8)
+    assert report.status == "fail"

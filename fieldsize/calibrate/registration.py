@@ -9,7 +9,8 @@ in 3D and its outline in the image. The aligned depth is compared with both:
     warns above 2 degrees and fails above 5.
 (b) 2D: the region where depth shows the board plate (the connected pixels within a tolerance of the
     depth plane, holes filled) against the plate's projected outline (the board and its `plate_margin_mm`): the shift between their centroids,
-    in px and in mm at the board's distance. Pass below 2 px, warn to 4 px, fail above. The plate must
+    in px and in mm at the depth of the board's centre (the extrinsic's own error, whatever the distance).
+    Each passes below 2 (px, mm), warns to 4 and fails above. The plate must
     stand free of its background in depth (a board flat on a wall has no depth edge to compare); the
     plate's border must be given when it has one.
 """
@@ -38,6 +39,7 @@ class FrameRegistration:
     plane_offset_mm: float
     plane_angle_deg: float
     shift_px: tuple[float, float] | None  # depth region centroid minus colour outline centroid; None: no depth edge
+    shift_mm: tuple[float, float] | None = None  # the same shift in mm at the depth of the board's centre
 
 
 def board_pose(object_mm: np.ndarray, image_px: np.ndarray, intr: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
@@ -137,7 +139,9 @@ def frame_registration(frame: Frame, detector: BoardDetector) -> FrameRegistrati
               slice(max(int(lo[0] - margin), 0), min(int(hi[0] + margin) + 1, shape[1])))
     centroid = _depth_region_centroid(on_plane, inner, window)
     shift = None if centroid is None else tuple(float(s) for s in centroid - _polygon_centroid(outline))
-    return FrameRegistration(frame.index, distance, offset, angle, shift)  # type: ignore[arg-type]
+    centre_z = float((rotation @ (np.append(spec.size_mm, 0.0) / 2) + translation)[2])
+    shift_mm = None if shift is None else (shift[0] * centre_z / intr.fx, shift[1] * centre_z / intr.fy)
+    return FrameRegistration(frame.index, distance, offset, angle, shift, shift_mm)  # type: ignore[arg-type]
 
 
 def check_registration(frames: Iterable[Frame], spec: BoardSpec, input_name: str, max_frames: int = 30) -> CheckReport:
@@ -145,16 +149,14 @@ def check_registration(frames: Iterable[Frame], spec: BoardSpec, input_name: str
     detector = BoardDetector(spec)
     results: list[FrameRegistration] = []
     seen = 0
-    focal = None
     for frame in frames:
         seen += 1
         result = frame_registration(frame, detector)
         if result is not None:
             results.append(result)
-            focal = (frame.intrinsics.fx + frame.intrinsics.fy) / 2.0
         if len(results) >= max_frames:
             break
-    if not results or focal is None:
+    if not results:
         raise BoardError(f"the board ({spec.describe()}) was not found with depth on it in any of {seen} frames")
     distance = float(np.median([r.distance_mm for r in results]))
     offset = float(np.median([r.plane_offset_mm for r in results]))
@@ -169,7 +171,7 @@ def check_registration(frames: Iterable[Frame], spec: BoardSpec, input_name: str
     shifts = np.array([r.shift_px for r in results if r.shift_px is not None])
     report.details = {"per_frame": [
         {"index": r.index, "distance_mm": r.distance_mm, "plane_offset_mm": r.plane_offset_mm,
-         "plane_angle_deg": r.plane_angle_deg, "shift_px": r.shift_px} for r in results]}
+         "plane_angle_deg": r.plane_angle_deg, "shift_px": r.shift_px, "shift_mm": r.shift_mm} for r in results]}
     if not len(shifts):
         report.add("alignment_error_px", None, "px", "warn", "warn > 2, fail > 4",
                    "the board does not stand free of its background in depth: no depth edge to align")
@@ -178,7 +180,12 @@ def check_registration(frames: Iterable[Frame], spec: BoardSpec, input_name: str
     error = float(np.hypot(dx, dy))
     report.add("alignment_error_px", error, "px", judge(error, 2.0, 4.0), "warn > 2, fail > 4",
                f"depth - colour = ({dx:+.2f}, {dy:+.2f}) px over {len(shifts)} frames")
-    report.add("alignment_error_mm", error * distance / focal, "mm", note="at the board's distance")
+    # In mm the shift is the registration's own error, whatever the distance it was seen at: a
+    # translation error e in the depth-to-colour extrinsic moves depth by f * e / z pixels.
+    mm = np.array([r.shift_mm for r in results if r.shift_mm is not None])
+    error_mm = float(np.hypot(*np.median(mm, axis=0)))
+    report.add("alignment_error_mm", error_mm, "mm", judge(error_mm, 2.0, 4.0), "warn > 2, fail > 4",
+               "at the depth of the board's centre")
     report.add("alignment_dx_px", dx, "px")
     report.add("alignment_dy_px", dy, "px")
     return report
