@@ -326,3 +326,21 @@ def test_synth_registration_error_is_measured_in_mm_whatever_the_distance(tmp_pa
     # 5 mm at every distance.
     assert report.value("alignment_error_mm") == pytest.approx(5.0, abs=0.8)
     assert report.status == "fail"
+
+
+def test_registration_recording_shows_the_board_corners(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    import rerun as rr
+    from fieldsize.cli.app import app
+
+    generate, camera_faults = _synth_board()
+    recording = generate("board", tmp_path / "b.db3", frames=4, seed=0, faults=camera_faults()).recording
+    rrd = tmp_path / "reg.rrd"
+    result = CliRunner().invoke(app, ["calibrate", "registration", str(recording), "--plate-margin-mm", "15",
+                                      "--rrd", str(rrd)])
+    assert result.exit_code in (0, 2), result.output
+    store = rr.chunk.RrdReader(rrd).stream().collect()
+    table = store.reader(index="frame", contents=["/world/camera/image/target"]).to_arrow_table()
+    counts = [len(p) for p in table.column("/world/camera/image/target:Points2D:positions").to_pylist() if p]
+    assert len(counts) >= 3 and min(counts) >= 6  # the corners found in each frame

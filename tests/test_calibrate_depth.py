@@ -396,3 +396,21 @@ def test_a_check_logs_its_frames_and_report_to_rerun(tmp_path):
     table = store.reader(index=None, contents=["/calibration/report"]).to_arrow_table()
     text = table.column("/calibration/report:TextDocument:text").to_pylist()[0][0]
     assert text.startswith("# depth-quality: ") and "plane_rms_mm" in text
+
+
+def test_a_plane_check_logs_its_roi_and_fitted_points(tmp_path):
+    from typer.testing import CliRunner
+
+    import rerun as rr
+    from fieldsize.cli.app import app
+    from fieldsize.synth import generate
+
+    rec = generate("wall", tmp_path / "wall.db3", frames=3, seed=1).recording
+    rrd = tmp_path / "dq.rrd"
+    CliRunner().invoke(app, ["calibrate", "depth-quality", str(rec), "--rrd", str(rrd)])
+    store = rr.chunk.RrdReader(rrd).stream().collect()
+    points = store.reader(index="frame", contents=["/world/calibration/target"]).to_arrow_table()
+    sizes = [len(p) for p in points.column("/world/calibration/target:Points3D:positions").to_pylist() if p]
+    assert len(sizes) == 3 and min(sizes) > 1000
+    roi = store.reader(index="frame", contents=["/world/camera/image/roi"]).to_arrow_table()
+    assert any(roi.column("/world/camera/image/roi:Boxes2D:half_sizes").to_pylist())

@@ -47,6 +47,11 @@ class BoardSpec:
             if not self.dictionary.startswith("DICT_") or not hasattr(cv2.aruco, self.dictionary):
                 raise BoardError(f"--dictionary: unknown ArUco dictionary '{self.dictionary}' (e.g. DICT_5X5_100)")
 
+    def to_dict(self) -> dict[str, Any]:
+        """The inverse of from_dict, for reports."""
+        return {"kind": self.kind, "squares": list(self.squares), "square_mm": self.square_mm,
+                "marker_mm": self.marker_mm, "dictionary": self.dictionary, "plate_margin_mm": self.plate_margin_mm}
+
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> BoardSpec:
         """From a scene JSON's 'board' entry (synth): squares as [x, y] or 'XxY', sizes in mm."""

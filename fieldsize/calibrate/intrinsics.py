@@ -82,6 +82,7 @@ def check_intrinsics(views: list[BoardView], image_size: tuple[int, int], stored
         "calibrated": calibrated.to_dict(),
         "per_view_rms_px": {v.name: e for v, e in zip(views, per_view)},
         "board": spec.describe(),
+        "board_spec": spec.to_dict(),
     }
     if stored is None:
         return report

@@ -169,7 +169,7 @@ def check_registration(frames: Iterable[Frame], spec: BoardSpec, input_name: str
                "|.| warn > 1%, fail > 2% of distance", "depth minus colour board plane (+: depth farther)")
     report.add("plane_angle_deg", angle, "deg", judge(angle, 2.0, 5.0), "warn > 2, fail > 5")
     shifts = np.array([r.shift_px for r in results if r.shift_px is not None])
-    report.details = {"per_frame": [
+    report.details = {"board_spec": spec.to_dict(), "per_frame": [
         {"index": r.index, "distance_mm": r.distance_mm, "plane_offset_mm": r.plane_offset_mm,
          "plane_angle_deg": r.plane_angle_deg, "shift_px": r.shift_px, "shift_mm": r.shift_mm} for r in results]}
     if not len(shifts):

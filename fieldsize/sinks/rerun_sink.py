@@ -54,6 +54,9 @@ FRUIT = "world/fruit"
 HEIGHT_SERIES = "sizes/height_mm"
 WIDTH_SERIES = "sizes/width_mm"
 COUNT_SERIES = "stats/detections"
+TARGET_POINTS = "world/calibration/target"
+TARGET_IMAGE_POINTS = "world/camera/image/target"
+TARGET_ROI = "world/camera/image/roi"
 FALLBACK_RADIUS_M = 0.005  # for a fruit whose width is unknown
 
 
@@ -227,6 +230,29 @@ class RerunSink:
         self._log_measurements(rec, result)
         self._flush()
         self.frames_written += 1
+
+    def log_target(
+        self,
+        points_mm: np.ndarray | None = None,
+        residual_mm: np.ndarray | None = None,
+        image_points_px: np.ndarray | None = None,
+        roi_xyxy: tuple[float, float, float, float] | None = None,
+    ) -> None:
+        """A calibration target on the frame last written: its 3D points (coloured by their residual from
+        the fit, blue 0 to red 3 sigma), points in the image (board corners), and the region of interest."""
+        rec = self._require_open()
+        if points_mm is not None and len(points_mm):
+            colors = None
+            if residual_mm is not None and len(residual_mm):
+                r = np.abs(residual_mm)
+                t = np.clip(r / max(3.0 * float(np.std(residual_mm)), 1e-6), 0.0, 1.0)
+                colors = np.stack([255 * t, 64 * np.ones_like(t), 255 * (1 - t)], axis=1).astype(np.uint8)
+            rec.log(TARGET_POINTS, rr.Points3D(np.asarray(points_mm) / 1000.0, colors=colors, radii=0.001))
+        if image_points_px is not None and len(image_points_px):
+            rec.log(TARGET_IMAGE_POINTS, rr.Points2D(np.asarray(image_points_px), radii=2.0, colors=[0, 255, 0]))
+        if roi_xyxy is not None:
+            rec.log(TARGET_ROI, rr.Boxes2D(array=[roi_xyxy], array_format=rr.Box2DFormat.XYXY, labels=["roi"]))
+        self._flush()
 
     def log_static_text(self, entity_path: str, text: str, media_type: str = "text/plain") -> None:
         """A static text document, e.g. the run's manifest."""
