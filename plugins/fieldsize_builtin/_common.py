@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
 
 from fieldsize.geometry import deproject, thin_lens_size
-from fieldsize.types import Detections, Frame, Measurements
+from fieldsize.types import DepthSamples, Detections, Flag, Frame, Measurements
 
 
 def box_center_pixel(detections: Detections) -> np.ndarray:
@@ -226,3 +227,44 @@ def moment_ellipse(mask: np.ndarray) -> MomentEllipse | None:
         angle_rad=0.5 * math.atan2(2.0 * xy, xx - yy),
         area_px=round(n),
     )
+
+
+class BoxSampler:
+    """The loop shared by samplers that judge each box on its own; a subclass gives `_sample_box`.
+
+    `_sample_box(frame, detections, i, box)` returns (depth in mm, the pixels it used as a bool mask of
+    `where`, `where`: the slices of the frame that mask covers); (NaN, None, box) when it found no depth.
+    The loop computes each box's valid fraction, flags no_depth, and low_depth_fill when the plugin's
+    config has a `min_valid_fraction`, and assembles the DepthSamples with the used pixels as regions.
+    """
+
+    config: Any
+
+    def _sample_box(
+        self, frame: Frame, detections: Detections, i: int, box: tuple[slice, slice]
+    ) -> tuple[float, np.ndarray | None, tuple[slice, slice]]:
+        raise NotImplementedError
+
+    def sample(self, frame: Frame, detections: Detections) -> DepthSamples:
+        n = len(detections)
+        if n == 0:
+            return DepthSamples.empty()
+        depth_mm = np.full(n, np.nan)
+        fill = np.zeros(n)
+        flags = np.zeros(n, np.int64)
+        region = np.zeros((n, *frame.shape), bool)
+        min_fill = getattr(self.config, "min_valid_fraction", None)
+        for i in range(n):
+            box = detections.box_slices(i, frame.shape)
+            fill[i] = valid_fraction(frame.depth[box])
+            if min_fill is not None and fill[i] < min_fill:
+                flags[i] |= Flag.LOW_DEPTH_FILL
+            depth, used, where = self._sample_box(frame, detections, i, box)
+            if used is None or not np.isfinite(depth):
+                flags[i] |= Flag.NO_DEPTH
+                continue
+            depth_mm[i] = depth
+            region[i][where] = used
+        return DepthSamples(
+            depth_mm=depth_mm, valid_fraction=fill, pixel=box_center_pixel(detections), flags=flags, region=region
+        )

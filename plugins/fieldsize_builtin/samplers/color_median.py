@@ -15,8 +15,8 @@ from pydantic import Field
 
 from fieldsize.errors import ConfigError
 from fieldsize.protocols import PluginConfig
-from fieldsize.types import DepthSamples, Detections, Flag, Frame
-from fieldsize_builtin._common import box_center_pixel, valid_fraction
+from fieldsize.types import Detections, Frame
+from fieldsize_builtin._common import BoxSampler
 from fieldsize_builtin.detectors.color import ColorRange
 
 
@@ -59,7 +59,7 @@ class FruitPixels:
         return mask > 0
 
 
-class ColorMedian:
+class ColorMedian(BoxSampler):
     """The median valid depth of the box's fruit-coloured pixels (or the detector's mask)."""
 
     class Config(ColorFilterConfig):
@@ -73,24 +73,11 @@ class ColorMedian:
         """The kept pixels whose depth makes the median; method 3 clusters them first."""
         return kept
 
-    def sample(self, frame: Frame, detections: Detections) -> DepthSamples:
-        n = len(detections)
-        if n == 0:
-            return DepthSamples.empty()
-        depth_mm = np.full(n, np.nan)
-        fill = np.zeros(n)
-        flags = np.zeros(n, np.int64)
-        region = np.zeros((n, *frame.shape), bool)
-        for i in range(n):
-            box = detections.box_slices(i, frame.shape)
-            roi = frame.depth[box]
-            fill[i] = valid_fraction(roi)
-            used = self._depth_pixels(roi, self._fruit(frame, detections, i, box) & (roi > 0))
-            if not used.any():
-                flags[i] = Flag.NO_DEPTH
-                continue
-            depth_mm[i] = float(np.median(roi[used])) * frame.depth_mm_per_unit
-            region[i][box] = used
-        return DepthSamples(
-            depth_mm=depth_mm, valid_fraction=fill, pixel=box_center_pixel(detections), flags=flags, region=region
-        )
+    def _sample_box(
+        self, frame: Frame, detections: Detections, i: int, box: tuple[slice, slice]
+    ) -> tuple[float, np.ndarray | None, tuple[slice, slice]]:
+        roi = frame.depth[box]
+        used = self._depth_pixels(roi, self._fruit(frame, detections, i, box) & (roi > 0))
+        if not used.any():
+            return np.nan, None, box
+        return float(np.median(roi[used])) * frame.depth_mm_per_unit, used, box

@@ -13,11 +13,11 @@ import numpy as np
 from pydantic import Field
 
 from fieldsize.protocols import PluginConfig
-from fieldsize.types import DepthSamples, Detections, Flag, Frame
-from fieldsize_builtin._common import box_center_pixel, kmeans_1d, valid_fraction
+from fieldsize.types import Detections, Frame
+from fieldsize_builtin._common import BoxSampler, kmeans_1d
 
 
-class KMeansPlanar:
+class KMeansPlanar(BoxSampler):
     """Mean depth of the planar part of the nearest depth cluster in the box, plus the front-glass offset."""
 
     class Config(PluginConfig):
@@ -59,7 +59,7 @@ class KMeansPlanar:
     def __init__(self, config: Config) -> None:
         self.config = config
 
-    def _sample_box(self, roi: np.ndarray, mm_per_unit: float) -> tuple[float, np.ndarray | None]:
+    def _sample_roi(self, roi: np.ndarray, mm_per_unit: float) -> tuple[float, np.ndarray | None]:
         """Depth in mm (without offset) and the kept pixels of one box's raw depth, or (NaN, None)."""
         cfg = self.config
         valid = roi > 0
@@ -81,26 +81,8 @@ class KMeansPlanar:
             kept = cluster
         return cv2.mean(d, mask=kept.view(np.uint8))[0], kept
 
-    def sample(self, frame: Frame, detections: Detections) -> DepthSamples:
-        n = len(detections)
-        if n == 0:
-            return DepthSamples.empty()
-        depth_mm = np.full(n, np.nan)
-        fill = np.zeros(n)
-        flags = np.zeros(n, np.int64)
-        region = np.zeros((n, *frame.shape), bool)
-        for i in range(n):
-            box = detections.box_slices(i, frame.shape)
-            roi = frame.depth[box]
-            fill[i] = valid_fraction(roi)
-            if fill[i] < self.config.min_valid_fraction:
-                flags[i] |= Flag.LOW_DEPTH_FILL
-            depth, kept = self._sample_box(roi, frame.depth_mm_per_unit)
-            if kept is None:
-                flags[i] |= Flag.NO_DEPTH
-                continue
-            depth_mm[i] = depth + self.config.front_glass_offset_mm
-            region[i][box] = kept
-        return DepthSamples(
-            depth_mm=depth_mm, valid_fraction=fill, pixel=box_center_pixel(detections), flags=flags, region=region
-        )
+    def _sample_box(
+        self, frame: Frame, detections: Detections, i: int, box: tuple[slice, slice]
+    ) -> tuple[float, np.ndarray | None, tuple[slice, slice]]:
+        depth, kept = self._sample_roi(frame.depth[box], frame.depth_mm_per_unit)
+        return depth + self.config.front_glass_offset_mm, kept, box
