@@ -5,14 +5,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from fieldsize.types import Flag, FrameResult
 
-STAGES = ("decode", "align", "detect", "sample", "size", "log")
+STAGES = ("decode", "align", "detect", "sample", "size", "track", "log")
 
 
 @dataclass
@@ -30,6 +30,8 @@ class SurveyStats:
     flags: dict[str, int] = field(default_factory=dict)
     stage_ms: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
     wall_s: float = 0.0
+    fruits: int | None = None  # fused tracks, when the survey tracks fruit
+    fruits_sized: int | None = None
 
     def add(self, result: FrameResult) -> None:
         self.frames += 1
@@ -74,6 +76,8 @@ class SurveyStats:
             "height_mm": stats(self.heights_mm),
             "width_mm": stats(self.widths_mm),
             "mass_g": stats(self.masses_g) if self.masses_g else None,
+            "fruits": self.fruits,
+            "fruits_sized": self.fruits_sized,
             "classes": self.classes,
             "flags": self.flags,
             "frames_per_s": None if math.isnan(self.fps) else round(self.fps, 2),
@@ -92,12 +96,14 @@ def run(
     max_frames: int | None = None,
     stats: SurveyStats | None = None,
     mass_model: Any = None,
+    tracker: Any = None,
 ) -> SurveyStats:
     """Measure every frame and hand each result to every sink as soon as it is done.
 
     `source_timings` is the source's running total of decode/align time, read after each frame. The
     stats object is updated in place, so a caller that catches an exception still has the counts.
-    `mass_model` (a fieldsize.mass.MassModel) adds each fruit's mass after sizing.
+    `mass_model` (a fieldsize.mass.MassModel) adds each fruit's mass after sizing. `tracker` (a
+    fieldsize.protocols.Tracker) sets each detection's track_id before the sinks see the frame.
     """
     stats = stats if stats is not None else SurveyStats()
     seen_source = dict(source_timings or {})
@@ -126,10 +132,15 @@ def run(
         t3 = time.perf_counter()
         timings = {"detect": (t1 - t0) * 1e3, "sample": (t2 - t1) * 1e3, "size": (t3 - t2) * 1e3}
         result = FrameResult(frame, detections, samples, measurements, timings)
+        if tracker is not None:
+            track_ids = tracker.update(result)
+            result = replace(result, detections=replace(detections, track_id=track_ids))
+        t4 = time.perf_counter()
+        timings["track"] = (t4 - t3) * 1e3
         for sink in sinks:
             sink.write(result)
-        t4 = time.perf_counter()
-        timings["log"] = (t4 - t3) * 1e3
+        t5 = time.perf_counter()
+        timings["log"] = (t5 - t4) * 1e3
         for stage, ms in timings.items():
             stats.stage_ms[stage] += ms
         stats.add(result)

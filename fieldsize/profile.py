@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from fieldsize import registry
 from fieldsize.calibrate.gate import CalibrationGate
 from fieldsize.errors import ConfigError
+from fieldsize.fusion import FusionOptions
 from fieldsize.mass import MassModel
 
 PROFILE_PATH_ENV = "FIELDSIZE_PROFILE_PATH"
@@ -46,6 +47,10 @@ class Profile(BaseModel):
     mass: MassModel | None = Field(None, description="Allometric mass model; adds the mass_g column.")
     recording: RecordingOptions = Field(default_factory=RecordingOptions)
     calibration: CalibrationGate | None = Field(None, description="Calibration file the survey depends on.")
+    tracker: PluginRef | None = Field(
+        None, description="Tracker that follows fruit across frames (adds track_id and fruits.csv); none: no tracking."
+    )
+    fusion: FusionOptions = Field(default_factory=FusionOptions, description="How a track's sightings become one fruit.")
 
 
 def search_dirs() -> list[Path]:
@@ -113,6 +118,13 @@ def build_plugins(profile: Profile) -> tuple[Any, Any, Any]:
     sampler = registry.load("samplers", profile.sampler.name, profile.sampler.options, "sampler.options")
     sizer = registry.load("sizers", profile.sizer.name, profile.sizer.options, "sizer.options")
     return detector, sampler, sizer
+
+
+def build_tracker(profile: Profile) -> Any:
+    """The profile's tracker, or None when it tracks nothing."""
+    if profile.tracker is None:
+        return None
+    return registry.load("trackers", profile.tracker.name, profile.tracker.options, "tracker.options")
 
 
 def resolved_options(plugin: Any) -> dict[str, Any]:

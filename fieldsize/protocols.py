@@ -1,16 +1,18 @@
 """What a plugin must provide. Each plugin class carries its own pydantic `Config` model.
 
 A plugin is constructed with a validated config instance and is then called once per frame. Plugins
-must not keep per-frame state that changes results (trackers, later, are the exception).
+must not keep per-frame state that changes results, except trackers, whose job that is.
 """
 
 from __future__ import annotations
 
 from typing import ClassVar, Protocol, runtime_checkable
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from fieldsize.types import DepthSamples, Detections, Frame, Measurements
+from fieldsize.tracks import Track
+from fieldsize.types import DepthSamples, Detections, Frame, FrameResult, Measurements
 
 
 class PluginConfig(BaseModel):
@@ -46,9 +48,30 @@ class Sizer(Protocol):
     def size(self, frame: Frame, detections: Detections, samples: DepthSamples) -> Measurements: ...
 
 
+@runtime_checkable
+class Tracker(Protocol):
+    """Follows fruit from frame to frame. Called once per frame, in order, then `finish` once.
+
+    `update` returns each detection's track id (-1 for none); ids are never reused. `tracks` gives the
+    tracks worth reporting so far (for a file rewritten during the survey), `finish` ends every track
+    and gives them all, each with its sightings in frame order.
+    """
+
+    Config: ClassVar[type[BaseModel]]
+
+    def __init__(self, config: BaseModel) -> None: ...
+
+    def update(self, result: FrameResult) -> np.ndarray: ...
+
+    def tracks(self) -> list[Track]: ...
+
+    def finish(self) -> list[Track]: ...
+
+
 # entry-point group suffix -> (protocol, the method every plugin of that kind must have)
 KINDS: dict[str, tuple[type, str]] = {
     "detectors": (Detector, "detect"),
     "samplers": (Sampler, "sample"),
     "sizers": (Sizer, "size"),
+    "trackers": (Tracker, "update"),
 }

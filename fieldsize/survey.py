@@ -1,4 +1,5 @@
-"""A survey run: profile + input -> DIR/detections.csv, DIR/recording.rrd, DIR/manifest.json.
+"""A survey run: profile + input -> DIR/detections.csv, DIR/recording.rrd, DIR/manifest.json, and with a
+tracker in the profile DIR/fruits.csv.
 
 Everything is written while frames are measured; when anything fails (a truncated recording, a full
 disk, Ctrl-C) the outputs hold every finished frame and the manifest says how the run ended.
@@ -17,7 +18,7 @@ from fieldsize import profile as profiles
 from fieldsize.calibrate.gate import GateResult, check_gate, corrected_frames
 from fieldsize.errors import FieldsizeError, SinkError, SourceError
 from fieldsize.pipeline import SurveyStats, run
-from fieldsize.sinks import CsvSink, ManifestWriter, RerunSink
+from fieldsize.sinks import CsvSink, FruitsSink, ManifestWriter, RerunSink
 from fieldsize.sources import open_source
 from fieldsize.types import FrameResult
 
@@ -28,6 +29,7 @@ class SurveyOutputs:
     detections_csv: Path
     recording: Path | None
     manifest: Path
+    fruits_csv: Path | None = None  # written only when the profile has a tracker
     warnings: list[str] = field(default_factory=list)  # calibration problems the profile lets pass
 
 
@@ -75,10 +77,13 @@ def survey(
     prof, prof_path = profiles.load(profile_name)
     gate: GateResult | None = check_gate(prof.calibration, prof_path.parent) if prof.calibration else None
     detector, sampler, sizer = profiles.build_plugins(prof)
+    tracker = profiles.build_tracker(prof)
     log_rerun = prof.recording.rerun if rerun is None else rerun
     outputs = prepare_out_dir(out_dir)
     if not log_rerun:
         outputs.recording = None
+    if tracker is not None:
+        outputs.fruits_csv = out_dir / "fruits.csv"
     calibration = gate.calibration if gate else None
     if gate:
         outputs.warnings = list(gate.warnings)
@@ -103,7 +108,8 @@ def survey(
                             "version": plugin.plugin_version,
                             "options": profiles.resolved_options(plugin),
                         }
-                        for kind, plugin in (("detector", detector), ("sampler", sampler), ("sizer", sizer))
+                        for kind, plugin in (("detector", detector), ("sampler", sampler), ("sizer", sizer), ("tracker", tracker))
+                        if plugin is not None
                     },
                     input_path=input_spec,
                     source_info=source.info,
@@ -113,6 +119,10 @@ def survey(
                 manifest.update(calibration=gate.manifest_entry())
             mount = calibration.mount if calibration else None
             sinks: list[Any] = [stack.enter_context(CsvSink(outputs.detections_csv, mount=mount))]
+            fruits = None
+            if outputs.fruits_csv is not None:
+                fruits = stack.enter_context(FruitsSink(outputs.fruits_csv, tracker, prof.fusion))
+                sinks.append(fruits)
             if outputs.recording is not None:
                 sinks.append(
                     stack.enter_context(
@@ -127,9 +137,13 @@ def survey(
             try:
                 frames = corrected_frames(source, calibration.depth_correction if calibration else None)
                 run(
-                    frames, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats, prof.mass
+                    frames, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats, prof.mass,
+                    tracker,
                 )
                 check_measured(stats, input_spec)
+                if fruits is not None:
+                    found = fruits.finish()
+                    stats.fruits, stats.fruits_sized = len(found), sum(f.sized for f in found)
             except FieldsizeError as exc:
                 finish_quietly(manifest, stats, f"failed: {exc}")
                 if stats.frames == 0 or isinstance(exc, EmptyInputError):

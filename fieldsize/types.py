@@ -215,8 +215,11 @@ class Detections(_Record):
     class_name: np.ndarray  # object array of str
     mask: np.ndarray | None = None  # (N, H, W) bool, when the detector segments
     flags: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    track_id: np.ndarray | None = None  # (N,) int, set by the survey's tracker; -1 for none
 
-    _row_fields: ClassVar[tuple[str, ...]] = ("xyxy", "confidence", "class_id", "class_name", "mask", "flags")
+    _row_fields: ClassVar[tuple[str, ...]] = (
+        "xyxy", "confidence", "class_id", "class_name", "mask", "flags", "track_id"
+    )
 
     def __post_init__(self) -> None:
         xyxy = np.asarray(self.xyxy, dtype=np.float64).reshape(-1, 4) if np.size(self.xyxy) else np.zeros((0, 4))
@@ -236,6 +239,10 @@ class Detections(_Record):
             if mask.ndim != 3 or mask.shape[0] != n:
                 raise ValueError(f"detections.mask: expected shape ({n}, H, W), got {mask.shape}")
             object.__setattr__(self, "mask", mask)
+        if self.track_id is not None:
+            track_id = np.asarray(self.track_id, dtype=np.int64).reshape(-1)
+            _check("detections.track_id", track_id, (None,), n)
+            object.__setattr__(self, "track_id", track_id)
         if n and np.any(xyxy[:, 2] < xyxy[:, 0]) or n and np.any(xyxy[:, 3] < xyxy[:, 1]):
             raise ValueError("detections.xyxy: boxes must have x2 >= x1 and y2 >= y1")
 

@@ -18,6 +18,8 @@ sampler:
     depth_offset_mm: 4.2     # the D435's depth origin to front glass (seed 000)
 sizer:
   name: surface-corrected
+tracker:
+  name: iou-3d             # one record per fruit in fruits.csv; track_id in detections.csv
 recording:
   rerun: true
   jpeg_quality: 85

@@ -129,6 +129,7 @@ def test_csv_columns_rounding_nan_and_flags(tmp_path: Path) -> None:
         "depth_mm": "500.46",
         "depth_valid_fraction": "0.876",
         "flags": "edge_cut",
+        "track_id": "",  # no tracker
     }
     assert [r[0] for r in rows[1:]] == ["0", "0", "2", "2", "2", "3", "4", "4"]  # frame 1 had no detections
     second = dict(zip(rows[0], rows[2]))
@@ -310,7 +311,16 @@ def test_ctrl_c_mid_run_leaves_valid_files(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr.decode()[-2000:]
     rows_written, frames_written = json.loads(proc.stdout.decode().strip().splitlines()[-1])
     assert frames_written > 4
-    assert len(read_detections_csv(tmp_path / "d.csv")) == rows_written
+    rows = read_detections_csv(tmp_path / "d.csv")
+    # Every frame in the CSV is whole; the signal may land after a frame's rows are on disk but before
+    # the sink counted them, so the file may hold one frame more than the count.
+    per_frame: dict[int, int] = {}
+    for r in rows:
+        per_frame[r["frame"]] = per_frame.get(r["frame"], 0) + 1
+    assert sorted(per_frame) == list(range(len(per_frame)))
+    assert all(count == 1 + f % 3 for f, count in per_frame.items())
+    last = len(per_frame) - 1
+    assert len(rows) in (rows_written, rows_written + 1 + last % 3)
     s = read_rrd_summary(tmp_path / "r.rrd")
     assert s["finalized"] is True
     # the frame being logged when the signal came may be in the file in part (its image, not its boxes)

@@ -42,6 +42,8 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
     table.add_row("frames", str(stats.frames))
     table.add_row("detections", str(stats.detections))
     table.add_row("sized", str(stats.sized))
+    if stats.fruits is not None:
+        table.add_row("fruit counted / sized", f"{stats.fruits} / {stats.fruits_sized}")
     for label, values in (("height mm", stats.heights_mm), ("width mm", stats.widths_mm)):
         if values:
             a = np.asarray(values)
@@ -60,6 +62,8 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
     for stage, ms in stats.ms_per_frame().items():
         table.add_row(f"ms per frame: {stage}", f"{ms:.2f}")
     table.add_row("detections.csv", str(outputs.detections_csv))
+    if outputs.fruits_csv is not None:
+        table.add_row("fruits.csv", str(outputs.fruits_csv))
     if outputs.recording is not None:
         table.add_row("recording", str(outputs.recording))
     table.add_row("manifest", str(outputs.manifest))

@@ -39,6 +39,7 @@ COLUMNS: dict[str, int | None] = {
     "depth_mm": 2,
     "depth_valid_fraction": 3,
     "flags": None,
+    "track_id": None,  # empty without a tracker; -1 for a detection no track took
 }
 # Added after COLUMNS when the survey's calibration has a mount transform (world frame: see MountTransform).
 WORLD_COLUMNS: dict[str, int | None] = {"world_x_mm": 2, "world_y_mm": 2, "world_z_mm": 2}
@@ -79,6 +80,7 @@ def frame_rows(result: FrameResult, mount: Any = None) -> list[list[str]]:
             "depth_mm": samples.depth_mm[i],
             "depth_valid_fraction": samples.valid_fraction[i],
             "flags": Flag.describe(int(flags[i])),
+            "track_id": "" if det.track_id is None else str(int(det.track_id[i])),
             "world_x_mm": world[i, 0],
             "world_y_mm": world[i, 1],
             "world_z_mm": world[i, 2],
@@ -163,16 +165,20 @@ class CsvSink:
 
 
 def read_detections_csv(path: str | Path) -> list[dict[str, Any]]:
-    """The rows of a detections.csv: `frame` int, text columns str, every other column float (NaN if empty).
+    """The rows of a detections.csv: `frame` and `track_id` int (-1 if empty), text columns str, every other
+    column float (NaN if empty).
 
-    The world columns are read when the file has them.
+    The world columns are read when the file has them; a file from before tracking (no track_id) reads too.
     """
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
             names = reader.fieldnames or []
-            if names not in (list(COLUMNS), list(COLUMNS) + list(WORLD_COLUMNS)):
+            base = [c for c in names if c not in WORLD_COLUMNS]
+            world = [c for c in names if c in WORLD_COLUMNS]
+            older = [c for c in COLUMNS if c != "track_id"]  # files written before tracking
+            if base not in (list(COLUMNS), older) or world not in ([], list(WORLD_COLUMNS)) or names[: len(base)] != base:
                 raise SourceError(f"{path}: not a fieldsize detections CSV (header {reader.fieldnames})")
             rows = []
             for line, raw in enumerate(reader, start=2):
@@ -184,6 +190,8 @@ def read_detections_csv(path: str | Path) -> list[dict[str, Any]]:
                             row[name] = cell
                         elif name == "frame":
                             row[name] = int(cell)
+                        elif name == "track_id":
+                            row[name] = int(cell) if cell != "" else -1
                         else:
                             row[name] = float(cell) if cell != "" else math.nan
                 except (TypeError, ValueError):

@@ -1,0 +1,161 @@
+"""One record per fruit from a track's sightings: a weighted robust mean and its 95% interval.
+
+Weights: a sighting counts by its depth fill (`depth_valid_fraction`) over the relative variance of its
+depth noise (stereo: sigma_z = z^2 * subpixel / (f * B), so a size's sigma is size * sigma_z / z).
+Sightings cut by the image edge, failing the shape test, or without usable depth do not size a fruit;
+occluded ones count `occluded_weight` as much. The mean is a Huber M-estimate (robust to the odd bad
+sighting). Its 95% interval combines the t-interval of the weighted mean (spread between sightings)
+with the depth-noise model's sigma of that mean, in quadrature. A fruit with fewer than
+`min_sightings` usable sightings is counted but not sized.
+
+Positions are in the colour camera frame of each sighting; with a moving camera their mean is where
+the fruit was at about the middle of its sightings.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from scipy import stats as scipy_stats
+
+from fieldsize.tracks import Sighting, Track
+from fieldsize.types import Flag
+
+NOT_FOR_SIZE = Flag.EDGE_CUT | Flag.SHAPE_REJECTED | Flag.NO_DEPTH | Flag.OUT_OF_RANGE | Flag.SIZE_FALLBACK
+HUBER_K = 1.345
+
+
+class FusionOptions(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    min_sightings: int = Field(3, ge=1, description="Usable sightings a fruit needs to be sized.")
+    occluded_weight: float = Field(0.3, ge=0, le=1, description="Weight of an occluded sighting relative to a clear one.")
+    baseline_mm: float = Field(50.0, gt=0, description="Stereo baseline of the depth camera (D435: 50 mm).")
+    subpixel: float = Field(0.08, gt=0, description="Disparity noise of the depth camera, pixels.")
+    rewrite_every: int = Field(30, ge=1, description="Frames between rewrites of fruits.csv during a survey.")
+
+
+@dataclass(frozen=True)
+class Fruit:
+    fruit_id: int
+    class_name: str
+    sightings: int
+    sized: bool
+    first_frame: int
+    last_frame: int
+    center_mm: tuple[float, float, float]
+    height_mm: float  # NaN when not sized
+    width_mm: float
+    height_ci95_mm: float  # half-width of the 95% interval
+    width_ci95_mm: float
+    mass_g: float
+    flags: tuple[str, ...]  # of: occluded, edge_cut, few_sightings
+
+
+def huber_mean(values: np.ndarray, weights: np.ndarray, iterations: int = 20) -> float:
+    """Weighted Huber M-estimate of location, the scale from the weighted MAD; NaN without weight."""
+    values, weights = np.asarray(values, float), np.asarray(weights, float)
+    keep = np.isfinite(values) & (weights > 0)
+    values, weights = values[keep], weights[keep]
+    if not values.size:
+        return math.nan
+    mu = weighted_median(values, weights)
+    scale = 1.4826 * weighted_median(np.abs(values - mu), weights)
+    if scale <= 1e-9:
+        return float(np.average(values, weights=weights)) if np.ptp(values) == 0 else mu
+    for _ in range(iterations):
+        r = np.abs(values - mu) / scale
+        w = weights * np.minimum(1.0, HUBER_K / np.maximum(r, 1e-12))
+        new = float(np.sum(w * values) / np.sum(w))
+        if abs(new - mu) < 1e-6 * scale:
+            return new
+        mu = new
+    return mu
+
+
+def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
+    order = np.argsort(values)
+    cumulative = np.cumsum(weights[order])
+    return float(values[order][np.searchsorted(cumulative, cumulative[-1] / 2)])
+
+
+def t_interval(values: np.ndarray, weights: np.ndarray, mean: float) -> float:
+    """Half-width of the 95% t-interval of a weighted mean (effective sample size (sum w)^2 / sum w^2)."""
+    w = weights / weights.sum()
+    n_eff = 1.0 / np.sum(w**2)
+    if n_eff <= 1.0 + 1e-9:
+        return math.nan
+    variance = np.sum(w * (values - mean) ** 2) * n_eff / (n_eff - 1)
+    return float(scipy_stats.t.ppf(0.975, n_eff - 1) * math.sqrt(variance / n_eff))
+
+
+def relative_depth_sigma(z_mm: np.ndarray, focal_px: np.ndarray, options: FusionOptions) -> np.ndarray:
+    """sigma_z / z of a stereo camera at depth z (sigma_z = z^2 * subpixel / (f * B))."""
+    return np.asarray(z_mm) * options.subpixel / (np.asarray(focal_px) * options.baseline_mm)
+
+
+def quality_weights(sightings: list[Sighting], options: FusionOptions) -> np.ndarray:
+    """Each sighting's weight for sizing (0: not used)."""
+    flags = np.array([s.flags for s in sightings], dtype=np.int64)
+    fill = np.clip([s.depth_valid_fraction for s in sightings], 0.05, 1.0)
+    z = np.array([s.center_mm[2] for s in sightings])
+    rel = relative_depth_sigma(z, np.array([s.focal_px for s in sightings]), options)
+    sizes = np.array([[s.height_mm, s.width_mm] for s in sightings])
+    usable = ((flags & int(NOT_FOR_SIZE)) == 0) & np.isfinite(sizes).all(axis=1) & np.isfinite(rel) & (rel > 0)
+    weights = np.where(usable, fill / np.where(usable, rel, 1.0) ** 2, 0.0)
+    weights = np.where(flags & int(Flag.OCCLUDED), weights * options.occluded_weight, weights)
+    return weights / weights.max() if weights.max() > 0 else weights
+
+
+def fuse(track: Track, options: FusionOptions) -> Fruit:
+    s = track.sightings
+    weights = quality_weights(s, options)
+    flags = np.array([x.flags for x in s], dtype=np.int64)
+    centers = np.array([x.center_mm for x in s])
+    used = weights > 0
+    sized = int(used.sum()) >= options.min_sightings
+    position_weights = weights if used.any() else np.isfinite(centers).all(axis=1).astype(float)
+    center = tuple(huber_mean(centers[:, k], position_weights) for k in range(3))
+    sizes = {}
+    for name in ("height_mm", "width_mm"):
+        values = np.array([getattr(x, name) for x in s])
+        if not sized:
+            sizes[name] = (math.nan, math.nan)
+            continue
+        v, w = values[used], weights[used]
+        mean = huber_mean(v, w)
+        rel = relative_depth_sigma(centers[used, 2], np.array([x.focal_px for x in s])[used], options)
+        model_sigma = math.sqrt(np.sum((w * v * rel) ** 2)) / w.sum()
+        spread = t_interval(v, w, mean)
+        sizes[name] = (mean, math.hypot(0.0 if math.isnan(spread) else spread, 1.96 * model_sigma))
+    mass = np.array([x.mass_g for x in s])
+    fruit_flags = []
+    if np.mean((flags & int(Flag.OCCLUDED)) != 0) > 0.5:
+        fruit_flags.append("occluded")
+    if np.all((flags & int(Flag.EDGE_CUT)) != 0):
+        fruit_flags.append("edge_cut")
+    if not sized:
+        fruit_flags.append("few_sightings")
+    votes = Counter(x.class_name for x in s)
+    return Fruit(
+        fruit_id=track.track_id,
+        class_name=max(votes, key=lambda name: (votes[name], name)),
+        sightings=len(s),
+        sized=sized,
+        first_frame=track.first_frame,
+        last_frame=track.last_frame,
+        center_mm=center,  # type: ignore[arg-type]
+        height_mm=sizes["height_mm"][0],
+        width_mm=sizes["width_mm"][0],
+        height_ci95_mm=sizes["height_mm"][1],
+        width_ci95_mm=sizes["width_mm"][1],
+        mass_g=huber_mean(mass[used], weights[used]) if sized else math.nan,
+        flags=tuple(fruit_flags),
+    )
+
+
+def fuse_all(tracks: list[Track], options: FusionOptions) -> list[Fruit]:
+    return [fuse(t, options) for t in tracks]

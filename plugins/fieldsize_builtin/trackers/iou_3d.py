@@ -1,0 +1,177 @@
+"""`iou-3d`: ByteTrack-style association of boxes, gated by the fruit's 3D position.
+
+Each track predicts its box centre (and its 3D centre) with a constant-velocity model. Confident
+detections are matched first (Hungarian assignment on box IoU), the remaining tracks then take the
+less confident ones. A match is refused when the measured 3D centre lies farther from the track's
+predicted one than max(gate_min_mm, gate_radius_factor * the track's radius), so a fruit behind
+another whose box overlaps is not swapped in. Centres of detections cut by the image edge or failing
+the shape test (often two fruit in one box) are biased, so they neither move a track's 3D state nor
+face the gate. A track is confirmed (reported) after `min_hits`
+sightings and ends after `max_misses` frames in a row without one; a track that is still unconfirmed
+ends at its first miss.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import Field
+from scipy.optimize import linear_sum_assignment
+
+from fieldsize.evaluate import box_iou
+from fieldsize.protocols import PluginConfig
+from fieldsize.tracks import Sighting, Track, sightings
+from fieldsize.types import Flag, FrameResult
+
+_REFUSED = 1e6
+UNRELIABLE_CENTRE = int(Flag.EDGE_CUT | Flag.SHAPE_REJECTED)
+
+
+@dataclass
+class _State:
+    track: Track
+    box: np.ndarray  # (4,) xyxy of the last sighting
+    velocity_px: np.ndarray = field(default_factory=lambda: np.zeros(2))  # box centre, px per frame
+    center_mm: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # last located 3D centre
+    center_frame: int = -1  # frame of center_mm
+    velocity_mm: np.ndarray = field(default_factory=lambda: np.zeros(3))  # mm per frame
+    radius_mm: float = np.nan
+    hits: int = 1
+    misses: int = 0
+
+    @property
+    def last_frame(self) -> int:
+        return self.track.last_frame
+
+    def predicted_box(self, frame: int) -> np.ndarray:
+        shift = self.velocity_px * (frame - self.last_frame)
+        return self.box + np.concatenate([shift, shift])
+
+    def predicted_center(self, frame: int) -> np.ndarray:
+        return self.center_mm + self.velocity_mm * (frame - self.center_frame)
+
+
+class Iou3dTracker:
+    class Config(PluginConfig):
+        high_confidence: float = Field(
+            0.5, ge=0, le=1, description="Detections at least this confident are matched first and may start tracks."
+        )
+        low_confidence: float = Field(
+            0.1, ge=0, le=1, description="Less confident detections are ignored; those between the two only extend tracks."
+        )
+        min_iou: float = Field(0.2, gt=0, le=1, description="Smallest IoU of a predicted and a detected box to match them.")
+        gate_min_mm: float = Field(30.0, gt=0, description="3D gate: the smallest allowed distance of measured to predicted centre.")
+        gate_radius_factor: float = Field(
+            1.0, ge=0, description="3D gate: the allowed distance in fruit radii, when larger than gate_min_mm."
+        )
+        min_hits: int = Field(5, ge=1, description="Sightings before a track is confirmed (counted as a fruit).")
+        max_misses: int = Field(5, ge=0, description="Frames in a row without a sighting after which a track ends.")
+        smoothing: float = Field(
+            0.5, gt=0, le=1, description="Weight of the newest motion in the velocity estimate (1: last step only)."
+        )
+
+    def __init__(self, config: Config) -> None:
+        self.config = config
+        self._active: list[_State] = []
+        self._ended: list[Track] = []
+        self._next_id = 0
+
+    def update(self, result: FrameResult) -> np.ndarray:
+        frame = result.frame.index
+        det = result.detections
+        seen = sightings(result)
+        ids = np.full(len(det), -1, dtype=np.int64)
+        confidence = det.confidence
+        high = np.flatnonzero(confidence >= self.config.high_confidence)
+        low = np.flatnonzero((confidence < self.config.high_confidence) & (confidence >= self.config.low_confidence))
+        matched_tracks: set[int] = set()
+        for candidates in (high, low):
+            free = [t for t in range(len(self._active)) if t not in matched_tracks]
+            for t, d in self._associate(free, candidates, det.xyxy, seen, frame):
+                self._extend(self._active[t], det.xyxy[d], seen[d])
+                ids[d] = self._active[t].track.track_id
+                matched_tracks.add(t)
+        survivors = []
+        for t, state in enumerate(self._active):
+            if t not in matched_tracks:
+                state.misses += 1
+                if state.hits < self.config.min_hits or state.misses > self.config.max_misses:
+                    if state.hits >= self.config.min_hits:
+                        self._ended.append(state.track)
+                    continue
+            survivors.append(state)
+        self._active = survivors
+        for d in high:
+            if ids[d] < 0:
+                self._active.append(self._start(det.xyxy[d], seen[d]))
+                ids[d] = self._active[-1].track.track_id
+        return ids
+
+    def _associate(
+        self, tracks: list[int], dets: np.ndarray, xyxy: np.ndarray, seen: list[Sighting], frame: int
+    ) -> list[tuple[int, int]]:
+        if not tracks or not len(dets):
+            return []
+        states = [self._active[t] for t in tracks]
+        predicted = np.stack([s.predicted_box(frame) for s in states])
+        iou = box_iou(predicted, xyxy[dets])
+        cost = 1.0 - iou
+        cost[iou < self.config.min_iou] = _REFUSED
+        measured = np.array(
+            [seen[d].center_mm if not seen[d].flags & UNRELIABLE_CENTRE else (np.nan,) * 3 for d in dets]
+        )
+        for row, state in enumerate(states):
+            if state.center_frame < 0:
+                continue
+            distance = np.linalg.norm(measured - state.predicted_center(frame), axis=1)
+            gate = max(self.config.gate_min_mm, self.config.gate_radius_factor * state.radius_mm) if np.isfinite(
+                state.radius_mm
+            ) else self.config.gate_min_mm
+            cost[row, np.isfinite(distance) & (distance > gate)] = _REFUSED
+        rows, cols = linear_sum_assignment(cost)
+        return [(tracks[r], int(dets[c])) for r, c in zip(rows, cols) if cost[r, c] < _REFUSED]
+
+    def _start(self, box: np.ndarray, sighting: Sighting) -> _State:
+        state = _State(Track(self._next_id, [sighting]), box.copy())
+        self._next_id += 1
+        self._locate(state, sighting)
+        return state
+
+    def _extend(self, state: _State, box: np.ndarray, sighting: Sighting) -> None:
+        a = self.config.smoothing
+        step = max(sighting.frame - state.last_frame, 1)
+        centre = (box[:2] + box[2:]) / 2
+        previous = (state.box[:2] + state.box[2:]) / 2
+        motion = (centre - previous) / step
+        state.velocity_px = motion if state.hits == 1 else a * motion + (1 - a) * state.velocity_px
+        state.box = box.copy()
+        state.track.sightings.append(sighting)
+        state.hits += 1
+        state.misses = 0
+        self._locate(state, sighting)
+
+    def _locate(self, state: _State, sighting: Sighting) -> None:
+        centre = np.asarray(sighting.center_mm)
+        if not np.all(np.isfinite(centre)) or sighting.flags & UNRELIABLE_CENTRE:
+            return
+        if state.center_frame >= 0:
+            a = self.config.smoothing
+            motion = (centre - state.center_mm) / max(sighting.frame - state.center_frame, 1)
+            state.velocity_mm = a * motion + (1 - a) * state.velocity_mm
+        state.center_mm, state.center_frame = centre, sighting.frame
+        size = np.nanmax([sighting.height_mm, sighting.width_mm]) if np.isfinite(
+            [sighting.height_mm, sighting.width_mm]
+        ).any() else np.nan
+        if np.isfinite(size):
+            radius = size / 2
+            state.radius_mm = radius if not np.isfinite(state.radius_mm) else 0.8 * state.radius_mm + 0.2 * radius
+
+    def tracks(self) -> list[Track]:
+        confirmed = [s.track for s in self._active if s.hits >= self.config.min_hits]
+        return sorted(self._ended + confirmed, key=lambda t: t.track_id)
+
+    def finish(self) -> list[Track]:
+        found = self.tracks()
+        self._ended, self._active = found, []
+        return found

@@ -1,0 +1,225 @@
+"""Tracking (iou-3d association), fusion of sightings into one fruit, and fruits.csv from a synth row."""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections import Counter
+
+import numpy as np
+import pytest
+from scipy import stats as scipy_stats
+
+from fieldsize import registry
+from fieldsize.fusion import (
+    FusionOptions,
+    fuse,
+    huber_mean,
+    quality_weights,
+    t_interval,
+)
+from fieldsize.tracks import Sighting, Track
+from fieldsize.types import (
+    CameraIntrinsics,
+    DepthSamples,
+    Detections,
+    Flag,
+    Frame,
+    FrameResult,
+    Measurements,
+)
+
+INTR = CameraIntrinsics(640, 480, 600.0, 600.0, 320.0, 240.0)
+
+
+def frame_result(index: int, boxes: list[tuple[float, float, float, float]], centers_mm: list[tuple[float, float, float]]):
+    n = len(boxes)
+    frame = Frame(index, index / 30, np.zeros((480, 640, 3), np.uint8), np.ones((480, 640), np.uint16), 0.001, INTR)
+    det = Detections(np.array(boxes, float).reshape(-1, 4), np.ones(n), np.zeros(n, np.int64), np.array(["tomato"] * n, object))
+    samples = DepthSamples(np.array([c[2] for c in centers_mm], float), np.ones(n), np.zeros((n, 2)))
+    meas = Measurements(np.array(centers_mm, float).reshape(-1, 3), np.full(n, 60.0), np.full(n, 60.0))
+    return FrameResult(frame, det, samples, meas)
+
+
+def box_at(cx: float, cy: float = 240.0, half: float = 30.0):
+    return (cx - half, cy - half, cx + half, cy + half)
+
+
+def tracker(**options):
+    return registry.load("trackers", "iou-3d", options)
+
+
+def test_two_fruit_crossing_keep_their_ids():
+    # Two fruit at different depths move towards each other and cross in the image; their 3D centres stay apart.
+    t = tracker(min_hits=1)
+    ids = []
+    for k in range(20):
+        a, b = 100 + 20 * k, 500 - 20 * k
+        ids.append(t.update(frame_result(k, [box_at(a), box_at(b)], [(a - 320, 0, 500), (b - 320, 0, 800)])))
+    ids = np.array(ids)
+    assert set(ids[:, 0]) == {0} and set(ids[:, 1]) == {1}
+    assert [len(tr.sightings) for tr in t.finish()] == [20, 20]
+
+
+def test_a_missed_frame_is_bridged_by_the_velocity_model():
+    t = tracker(min_hits=3, max_misses=2)
+    ids = []
+    for k in range(10):
+        x = 100 + 25 * k
+        boxes = [] if k in (4, 5) else [box_at(x)]
+        ids.append(t.update(frame_result(k, boxes, [(x - 320, 0, 600)] * len(boxes))))
+    assert {int(i) for frame_ids in ids for i in frame_ids} == {0}
+    (track,) = t.finish()
+    assert [s.frame for s in track.sightings] == [0, 1, 2, 3, 6, 7, 8, 9]
+
+
+def test_a_track_ends_after_max_misses_and_a_new_one_starts():
+    t = tracker(min_hits=3, max_misses=1)
+    for k in range(8):
+        boxes = [] if k in (3, 4) else [box_at(200)]
+        t.update(frame_result(k, boxes, [(-120, 0, 600)] * len(boxes)))
+    assert [(tr.first_frame, tr.last_frame) for tr in t.finish()] == [(0, 2), (5, 7)]
+
+
+def test_the_3d_gate_rejects_a_far_fruit_with_an_overlapping_box():
+    t = tracker(min_hits=1, gate_min_mm=30.0)
+    for k in range(3):
+        t.update(frame_result(k, [box_at(300)], [(-20, 0, 600)]))
+    # the same box, but 200 mm further away: another fruit behind the first one
+    ids = t.update(frame_result(3, [box_at(300)], [(-20, 0, 800)]))
+    assert ids[0] == 1
+    ungated = tracker(min_hits=1, gate_min_mm=500.0)
+    for k in range(3):
+        ungated.update(frame_result(k, [box_at(300)], [(-20, 0, 600)]))
+    assert ungated.update(frame_result(3, [box_at(300)], [(-20, 0, 800)]))[0] == 0
+
+
+def test_unconfirmed_tracks_are_not_reported():
+    t = tracker(min_hits=3)
+    t.update(frame_result(0, [box_at(100)], [(-220, 0, 600)]))
+    t.update(frame_result(1, [box_at(110)], [(-210, 0, 600)]))
+    assert t.finish() == []
+
+
+def sighting(frame, height=60.0, width=60.0, z=600.0, flags=0, fill=1.0, class_name="tomato"):
+    return Sighting(frame, class_name, 1.0, (0.0, 0.0, z), height, width, 100.0, fill, int(flags), 385.0)
+
+
+def test_fusion_is_the_weighted_mean_with_a_t_interval_and_the_depth_noise():
+    options = FusionOptions()
+    heights = [58.0, 60.0, 61.0, 62.0, 59.0]
+    fruit = fuse(Track(7, [sighting(k, height=h) for k, h in enumerate(heights)]), options)
+    assert fruit.sized and fruit.sightings == 5 and fruit.flags == ()
+    assert fruit.height_mm == pytest.approx(np.mean(heights), abs=0.05)  # equal weights, no outlier
+    spread = scipy_stats.t.ppf(0.975, 4) * np.std(heights, ddof=1) / math.sqrt(5)
+    rel = 600.0 * 0.08 / (385.0 * 50.0)  # sigma_z / z
+    model = 1.96 * math.sqrt(sum((h * rel) ** 2 for h in heights)) / 5
+    assert fruit.height_ci95_mm == pytest.approx(math.hypot(spread, model), rel=0.02)
+
+
+def test_huber_mean_resists_an_outlier_and_weights_count():
+    values = np.array([60.0, 61.0, 59.0, 60.5, 59.5, 120.0])
+    assert abs(huber_mean(values, np.ones(6)) - 60.0) < 1.0
+    assert np.mean(values) > 69
+    assert huber_mean(np.array([10.0, 20.0]), np.array([3.0, 1.0])) < 15
+    assert math.isnan(t_interval(np.array([1.0]), np.array([1.0]), 1.0))
+
+
+def test_far_occluded_and_cut_sightings_weigh_less_or_nothing():
+    good = [sighting(k, height=60.0) for k in range(4)]
+    cut = [sighting(10 + k, height=30.0, flags=Flag.EDGE_CUT) for k in range(4)]
+    assert fuse(Track(0, good + cut), FusionOptions()).height_mm == pytest.approx(60.0)
+    weights = quality_weights(
+        [sighting(0), sighting(1, flags=Flag.OCCLUDED), sighting(2, z=1200.0), sighting(3, fill=0.5)],
+        FusionOptions(occluded_weight=0.25),
+    )
+    # twice as far: four times the relative depth variance of the size
+    assert weights == pytest.approx([1.0, 0.25, 0.25, 0.5])
+
+
+def test_few_sightings_are_counted_but_not_sized():
+    options = FusionOptions(min_sightings=3)
+    fruit = fuse(Track(1, [sighting(0), sighting(1), sighting(2, flags=Flag.EDGE_CUT)]), options)
+    assert not fruit.sized and math.isnan(fruit.height_mm) and math.isnan(fruit.mass_g)
+    assert fruit.flags == ("few_sightings",)
+    cut = fuse(Track(2, [sighting(k, flags=Flag.EDGE_CUT | Flag.OCCLUDED) for k in range(5)]), options)
+    assert cut.flags == ("occluded", "edge_cut", "few_sightings")
+    votes = fuse(Track(3, [sighting(0, class_name="a"), sighting(1, class_name="b"), sighting(2, class_name="b")]), options)
+    assert votes.class_name == "b"
+
+
+@pytest.fixture(scope="module")
+def tracked_row(tmp_path_factory):
+    from fieldsize.survey import survey
+    from fieldsize.synth import generate
+
+    folder = tmp_path_factory.mktemp("row")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(folder))
+        recording = generate("row", folder / "row.db3", frames=60, seed=0).recording
+        profile = folder / "tracked.yaml"
+        text = (registry_profile_text() + "tracker:\n  name: iou-3d\n").replace("name: tomato-d435\n", "name: tracked\n")
+        profile.write_text(text)
+        stats, outputs = survey(str(recording), str(profile), folder / "run", rerun=False)
+    return recording, stats, outputs
+
+
+def registry_profile_text() -> str:
+    from fieldsize.profile import resolve
+
+    return resolve("tomato-d435").read_text()
+
+
+def read_csv(path) -> list[dict[str, str]]:
+    with open(path, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def test_fruits_csv_counts_and_sizes_the_row(tracked_row):
+    from fieldsize.evaluate import match, read_truth
+    from fieldsize.sinks import read_detections_csv
+
+    recording, stats, outputs = tracked_row
+    truth = read_truth(recording.with_name("row.truth.csv"))
+    true_rows = read_csv(recording.with_name("row.truth.csv"))
+    # the colour detector sees ripe to breaker fruit; those seen well in at least 3 frames can be sized
+    seen_well = Counter(r["fruit_id"] for r in true_rows if r["ripeness"] != "green" and float(r["visible_fraction"]) >= 0.5)
+    expected = sum(count >= 3 for count in seen_well.values())
+    fruits = read_csv(outputs.fruits_csv)
+    assert abs(len(fruits) - expected) <= max(1, round(0.05 * expected))
+    assert stats.fruits == len(fruits) and stats.fruits_sized == sum(f["sized"] == "1" for f in fruits)
+    rows = read_detections_csv(outputs.detections_csv)
+    votes: dict[int, Counter] = {}
+    per_detection: list[float] = []
+    sizes = {}
+    for f, t in truth.items():
+        frame_rows = [r for r in rows if r["frame"] == f]
+        for i, fid in enumerate(t["fruit_id"]):
+            sizes[int(fid)] = (t["height_mm"][i], t["width_mm"][i])
+        if not frame_rows:
+            continue
+        pred = np.array([[r["x1"], r["y1"], r["x2"], r["y2"]] for r in frame_rows])
+        for p, q in match(pred, t["xyxy"], 0.3):
+            votes.setdefault(frame_rows[p]["track_id"], Counter())[int(t["fruit_id"][q])] += 1
+            per_detection += [frame_rows[p]["height_mm"] - t["height_mm"][q], frame_rows[p]["width_mm"] - t["width_mm"][q]]
+    fused = []
+    for fruit in fruits:
+        fid = votes[int(fruit["fruit_id"])].most_common(1)[0][0]
+        if fruit["sized"] == "1":
+            fused += [float(fruit["height_mm"]) - sizes[fid][0], float(fruit["width_mm"]) - sizes[fid][1]]
+    per_detection_rmse = np.sqrt(np.nanmean(np.square(per_detection)))
+    assert fused and np.sqrt(np.mean(np.square(fused))) < per_detection_rmse
+
+
+def test_detections_carry_track_ids_and_the_manifest_the_fruit_count(tracked_row):
+    import json
+
+    from fieldsize.sinks import read_detections_csv
+
+    _, stats, outputs = tracked_row
+    rows = read_detections_csv(outputs.detections_csv)
+    fruit_ids = {int(f["fruit_id"]) for f in read_csv(outputs.fruits_csv)}
+    assert fruit_ids <= {r["track_id"] for r in rows}
+    manifest = json.loads(outputs.manifest.read_text())
+    assert manifest["stats"]["fruits"] == len(fruit_ids) and manifest["plugins"]["tracker"]["name"] == "iou-3d"
+    assert stats.ms_per_frame()["track"] < 1.0
