@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from fieldsize import registry
 from fieldsize.calibrate.gate import CalibrationGate
@@ -37,6 +37,41 @@ class RecordingOptions(BaseModel):
     depth: bool = Field(True, description="Log depth images (raw, lossless).")
 
 
+GradeAxis = Literal["width", "height", "max", "mean", "mass"]
+
+
+class GradeClass(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1, description="Name of the grade or tray size, e.g. 'large' or '14'.")
+    max_mm: float | None = Field(None, gt=0, description="Upper bound (exclusive) in mm; the last class has none.")
+    max_g: float | None = Field(None, gt=0, description="Upper bound (exclusive) in g, for a scheme on the mass axis.")
+
+
+class GradeScheme(BaseModel):
+    """Size classes in ascending order: a fruit belongs to the first class whose upper bound exceeds its size."""
+
+    model_config = ConfigDict(extra="forbid")
+    axis: GradeAxis = Field("width", description="What is graded: width, height, max or mean of the two (mm), or mass (g).")
+    description: str = Field("", description="Where the scheme comes from.")
+    classes: list[GradeClass] = Field(min_length=1, description="The classes, smallest first; the last is open-ended.")
+
+    @model_validator(mode="after")
+    def _ascending_bounds(self) -> GradeScheme:
+        unit = "max_g" if self.axis == "mass" else "max_mm"
+        other = "max_mm" if unit == "max_g" else "max_g"
+        if any(getattr(c, other) is not None for c in self.classes):
+            raise ValueError(f"classes on the {self.axis} axis take {unit}, not {other}")
+        bounds = [getattr(c, unit) for c in self.classes]
+        if None in bounds[:-1]:
+            raise ValueError(f"only the last class may have no {unit}")
+        finite = [b for b in bounds if b is not None]
+        if any(b >= a for a, b in zip(finite[1:], finite)):
+            raise ValueError(f"{unit} must increase from class to class")
+        if len({c.name for c in self.classes}) != len(self.classes):
+            raise ValueError("class names must be unique")
+        return self
+
+
 class Profile(BaseModel):
     model_config = ConfigDict(extra="forbid")
     name: str = Field(description="Profile name, usually the file's stem.")
@@ -51,6 +86,9 @@ class Profile(BaseModel):
         None, description="Tracker that follows fruit across frames (adds track_id and fruits.csv); none: no tracking."
     )
     fusion: FusionOptions = Field(default_factory=FusionOptions, description="How a track's sightings become one fruit.")
+    grades: dict[str, GradeScheme] = Field(
+        default_factory=dict, description="Named size-class schemes for `fieldsize export`; the first is the default."
+    )
 
 
 def search_dirs() -> list[Path]:

@@ -123,16 +123,12 @@ def survey(
             if outputs.fruits_csv is not None:
                 fruits = stack.enter_context(FruitsSink(outputs.fruits_csv, tracker, prof.fusion))
                 sinks.append(fruits)
+            recording = None
             if outputs.recording is not None:
-                sinks.append(
-                    stack.enter_context(
-                        RerunSink(
-                            outputs.recording,
-                            jpeg_quality=prof.recording.jpeg_quality,
-                            log_depth=prof.recording.depth,
-                        )
-                    )
+                recording = stack.enter_context(
+                    RerunSink(outputs.recording, jpeg_quality=prof.recording.jpeg_quality, log_depth=prof.recording.depth)
                 )
+                sinks.append(recording)
             sinks.append(manifest)
             try:
                 frames = corrected_frames(source, calibration.depth_correction if calibration else None)
@@ -144,6 +140,8 @@ def survey(
                 if fruits is not None:
                     found = fruits.finish()
                     stats.fruits, stats.fruits_sized = len(found), sum(f.sized for f in found)
+                    if recording is not None:
+                        recording.log_fruits(found)
             except FieldsizeError as exc:
                 finish_quietly(manifest, stats, f"failed: {exc}")
                 if stats.frames == 0 or isinstance(exc, EmptyInputError):

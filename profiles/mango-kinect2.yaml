@@ -36,3 +36,25 @@ recording:
   rerun: true
   jpeg_quality: 85
   depth: true
+# Mass from length and width (seed 002, after Anderson et al.): M = k L ((W+T)/2)^2 with k 0.49-0.51;
+# the camera sees W or T, so (W+T)/2 is taken as the width it measured. Mango hang: L is the height.
+mass:
+  k: 0.5
+  length: height
+# Tray counts for `fieldsize export` (seed 002): a 7 kg tray holds 10 (mean fruit 700 g) to 22 fruit
+# (320 g); each class ends halfway between the mean fruit mass of its count and the next larger fruit's.
+grades:
+  trays-7kg:
+    axis: mass
+    description: Australian 7 kg mango tray counts by mean fruit mass 7000 g / count (seed 002)
+    classes:
+      - {name: undersize, max_g: 302}   # lighter than a 22-count fruit by more than half a step
+      - {name: "22", max_g: 334}        # 318 g
+      - {name: "20", max_g: 369}        # 350 g
+      - {name: "18", max_g: 413}        # 389 g
+      - {name: "16", max_g: 469}        # 438 g
+      - {name: "14", max_g: 519}        # 500 g
+      - {name: "13", max_g: 561}        # 538 g
+      - {name: "12", max_g: 610}        # 583 g
+      - {name: "11", max_g: 668}        # 636 g
+      - {name: "10"}                    # 700 g and heavier

@@ -28,3 +28,18 @@ recording:
 mass:
   k: 0.52
   length: height
+# Size classes for `fieldsize export`: the EU size scale for round tomatoes by maximum diameter of the
+# equatorial section (Regulation (EU) No 543/2011, Annex I Part B, part 10); under 35 mm is undersize.
+grades:
+  eu-diameter:
+    axis: width
+    description: EU size scale of round tomatoes by diameter (Reg. (EU) 543/2011)
+    classes:
+      - {name: undersize, max_mm: 35}
+      - {name: 35-40, max_mm: 40}
+      - {name: 40-47, max_mm: 47}
+      - {name: 47-57, max_mm: 57}
+      - {name: 57-67, max_mm: 67}
+      - {name: 67-82, max_mm: 82}
+      - {name: 82-102, max_mm: 102}
+      - {name: 102+}

@@ -5,7 +5,7 @@ from __future__ import annotations
 import typer
 
 from fieldsize import __version__
-from fieldsize.cli import bench, calibrate, plugins, record, survey, synth
+from fieldsize.cli import bench, calibrate, export, plugins, record, review, survey, synth
 
 app = typer.Typer(
     name="fieldsize",
@@ -17,6 +17,8 @@ app = typer.Typer(
 app.command("survey")(survey.survey_command)
 app.command("synth")(synth.synth_command)
 app.command("record")(record.record_command)
+app.command("export")(export.export_command)
+app.command("review")(review.review_command)
 app.add_typer(plugins.app, name="plugins")
 app.add_typer(bench.app, name="bench")
 app.add_typer(calibrate.app, name="calibrate")

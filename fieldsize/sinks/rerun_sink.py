@@ -8,11 +8,14 @@ in the colour camera frame (x right, y down, z forward), which is also `world`:
     world/camera/calibration        TextDocument: JSON of intrinsics, depth intrinsics, extrinsics, depth scale (static)
     world/camera/image/color        EncodedImage, JPEG
     world/camera/image/depth        DepthImage, raw uint16 units, meter = 1 / depth_scale
-    world/camera/image/detections   Boxes2D labelled "tomato 54x61 mm" (height x width, like the CSV's column order),
-                                    plus AnyValues height_mm, width_mm, depth_mm, confidence, flags per box
+    world/camera/image/detections   Boxes2D labelled "#7 tomato 54x61 mm" (track id when tracked, height x width
+                                    like the CSV's column order), plus AnyValues height_mm, width_mm, depth_mm,
+                                    confidence, flags and track_id (-1: none) per box
     world/fruit                     Points3D fruit centres (metres), radius = width / 2
     sizes/height_mm, sizes/width_mm Scalars: the frame's mean over the detections that have a size
     stats/detections                Scalars: detections in the frame
+    fruits                          AnyValues, static, logged once at the end of a tracked survey: the fused
+                                    fruit table (one entry per fruits.csv row; see `log_fruits`)
 
 Per frame on the `frame` sequence timeline and the `time` timeline (the frame's timestamp, as a
 duration in seconds). Every frame is flushed to disk before `write` returns, so a run that stops for
@@ -33,7 +36,7 @@ import select
 import tempfile
 import threading
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
 
@@ -43,6 +46,7 @@ import pyarrow as pa
 import rerun as rr
 
 from fieldsize.errors import SinkError
+from fieldsize.fusion import Fruit
 from fieldsize.types import Flag, Frame, FrameResult
 
 COLOR = "world/camera/image/color"
@@ -51,6 +55,7 @@ DETECTIONS = "world/camera/image/detections"
 CAMERA = "world/camera"
 CALIBRATION = "world/camera/calibration"
 FRUIT = "world/fruit"
+FUSED_FRUITS = "fruits"
 HEIGHT_SERIES = "sizes/height_mm"
 WIDTH_SERIES = "sizes/width_mm"
 COUNT_SERIES = "stats/detections"
@@ -60,10 +65,11 @@ TARGET_ROI = "world/camera/image/roi"
 FALLBACK_RADIUS_M = 0.005  # for a fruit whose width is unknown
 
 
-def box_label(class_name: str, height_mm: float, width_mm: float) -> str:
+def box_label(class_name: str, height_mm: float, width_mm: float, track_id: int = -1) -> str:
+    prefix = f"#{track_id} " if track_id >= 0 else ""
     if np.isfinite(height_mm) and np.isfinite(width_mm):
-        return f"{class_name} {height_mm:.0f}x{width_mm:.0f} mm"
-    return f"{class_name} (no size)"
+        return f"{prefix}{class_name} {height_mm:.0f}x{width_mm:.0f} mm"
+    return f"{prefix}{class_name} (no size)"
 
 
 def calibration_json(frame: Frame) -> str:
@@ -260,6 +266,24 @@ class RerunSink:
         rec.log(entity_path, rr.TextDocument(text, media_type=media_type), static=True)
         self._flush()
 
+    def log_fruits(self, fruits: Sequence[Fruit]) -> None:
+        """The fused fruit table (what fruits.csv holds, unrounded) as static AnyValues at `fruits`."""
+        rec = self._require_open()
+        rec.log(
+            FUSED_FRUITS,
+            rr.AnyValues(
+                fruit_id=pa.array([f.fruit_id for f in fruits], pa.int64()),
+                class_name=pa.array([f.class_name for f in fruits], pa.string()),
+                sightings=pa.array([f.sightings for f in fruits], pa.int64()),
+                sized=pa.array([f.sized for f in fruits], pa.bool_()),
+                height_mm=pa.array([f.height_mm for f in fruits], pa.float64()),
+                width_mm=pa.array([f.width_mm for f in fruits], pa.float64()),
+                flags=pa.array(["|".join(f.flags) for f in fruits], pa.string()),
+            ),
+            static=True,
+        )
+        self._flush()
+
     def _require_open(self) -> rr.RecordingStream:
         if self._rec is None:
             raise SinkError(f"cannot write {self.path}: the recording is closed")
@@ -289,7 +313,10 @@ class RerunSink:
     def _log_measurements(self, rec: rr.RecordingStream, result: FrameResult) -> None:
         det, meas = result.detections, result.measurements
         names = [str(n) for n in det.class_name]
-        labels = [box_label(n, h, w) for n, h, w in zip(names, meas.height_mm, meas.width_mm)]
+        track_ids = det.track_id if det.track_id is not None else np.full(len(names), -1, np.int64)
+        labels = [
+            box_label(n, h, w, int(t)) for n, h, w, t in zip(names, meas.height_mm, meas.width_mm, track_ids)
+        ]
         # An empty frame logs empty batches, which clears the previous frame's boxes and points.
         rec.log(
             DETECTIONS,
@@ -300,6 +327,7 @@ class RerunSink:
                 depth_mm=pa.array(result.samples.depth_mm, pa.float64()),
                 confidence=pa.array(det.confidence, pa.float64()),
                 flags=pa.array([Flag.describe(int(f)) for f in result.flags], pa.string()),
+                track_id=pa.array(np.asarray(track_ids, np.int64), pa.int64()),
             ),
         )
         located = np.isfinite(meas.center_mm).all(axis=1)

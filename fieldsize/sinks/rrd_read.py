@@ -28,12 +28,14 @@ from fieldsize.sinks.rerun_sink import (
     COLOR,
     DEPTH,
     DETECTIONS,
+    FUSED_FRUITS,
     HEIGHT_SERIES,
     WIDTH_SERIES,
 )
 
 IMAGE_PAYLOADS = ["EncodedImage:blob", "DepthImage:buffer"]
-PER_BOX = ("height_mm", "width_mm", "depth_mm", "confidence", "flags")
+PER_BOX = ("height_mm", "width_mm", "depth_mm", "confidence", "flags", "track_id")
+FRUIT_FIELDS = ("fruit_id", "class_name", "sightings", "sized", "height_mm", "width_mm", "flags")
 
 
 @dataclass(frozen=True)
@@ -103,7 +105,9 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
     frames: distinct `frame` indices with a colour image; detections_per_frame aligned with
     frame_indices (box counts); camera from the static Pinhole; calibration the static JSON;
     mean_height_mm / mean_width_mm per frame index (frames with a size only); per_detection: every
-    box's logged height_mm, width_mm, depth_mm, confidence, flags in frame order.
+    box's logged height_mm, width_mm, depth_mm, confidence, flags, track_id in frame order (track_id is
+    missing from recordings made before it was logged); fruits: the static fused fruit table as
+    {field: list} (FRUIT_FIELDS), or None when the survey logged none (no tracker, or interrupted).
     """
     path = Path(path)
     reader = _reader(path)
@@ -113,7 +117,7 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
         finalized = _is_finalized(reader)
     except (RuntimeError, ValueError) as exc:
         raise _fail(path, exc) from None
-    static_rows = _rows(store, None, [f"/{CAMERA}", f"/{CALIBRATION}"])
+    static_rows = _rows(store, None, [f"/{CAMERA}", f"/{CALIBRATION}", f"/{FUSED_FRUITS}"])
     static = static_rows[0] if static_rows else {}
     calibration_text = static.get(_column(CALIBRATION, "TextDocument:text"))
     rows = _rows(store, "frame", [f"/{COLOR}", f"/{DETECTIONS}", f"/{HEIGHT_SERIES}", f"/{WIDTH_SERIES}"])
@@ -147,7 +151,14 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
         "mean_height_mm": means["height_mm"],
         "mean_width_mm": means["width_mm"],
         "per_detection": per_detection,
+        "fruits": _fruits(static),
     }
+
+
+def _fruits(static: dict[str, Any]) -> dict[str, list[Any]] | None:
+    if static.get(_column(FUSED_FRUITS, "fruit_id")) is None:
+        return None
+    return {name: list(static.get(_column(FUSED_FRUITS, name)) or []) for name in FRUIT_FIELDS}
 
 
 def read_frame(path: str | Path, index: int) -> RecordedFrame:
