@@ -53,6 +53,7 @@ class Fruit:
     width_ci95_mm: float
     mass_g: float
     flags: tuple[str, ...]  # of: occluded, edge_cut, few_sightings
+    track_ids: tuple[int, ...] = ()  # every track id its detections carry (fruit_id first)
 
 
 def huber_mean(values: np.ndarray, weights: np.ndarray, iterations: int = 20) -> float:
@@ -154,6 +155,7 @@ def fuse(track: Track, options: FusionOptions) -> Fruit:
         width_ci95_mm=sizes["width_mm"][1],
         mass_g=huber_mean(mass[used], weights[used]) if sized else math.nan,
         flags=tuple(fruit_flags),
+        track_ids=(track.track_id, *track.merged_ids),
     )
 
 

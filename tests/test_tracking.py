@@ -18,7 +18,7 @@ from fieldsize.fusion import (
     quality_weights,
     t_interval,
 )
-from fieldsize.tracks import Sighting, Track
+from fieldsize.tracks import MergeRule, Sighting, Track, fragment_distance, merge_fragments
 from fieldsize.types import (
     CameraIntrinsics,
     DepthSamples,
@@ -74,7 +74,7 @@ def test_a_missed_frame_is_bridged_by_the_velocity_model():
 
 
 def test_a_track_ends_after_max_misses_and_a_new_one_starts():
-    t = tracker(min_hits=3, max_misses=1)
+    t = tracker(min_hits=3, max_misses=1, merge_fragments=False)  # the association alone
     for k in range(8):
         boxes = [] if k in (3, 4) else [box_at(200)]
         t.update(frame_result(k, boxes, [(-120, 0, 600)] * len(boxes)))
@@ -223,3 +223,50 @@ def test_detections_carry_track_ids_and_the_manifest_the_fruit_count(tracked_row
     manifest = json.loads(outputs.manifest.read_text())
     assert manifest["stats"]["fruits"] == len(fruit_ids) and manifest["plugins"]["tracker"]["name"] == "iou-3d"
     assert stats.ms_per_frame()["track"] < 1.0
+
+
+def moving_track(track_id: int, frames: range, x0: float, size: float = 60.0, flags: int = 0) -> Track:
+    # The camera pans: the fruit's centre moves -8 mm per frame in x.
+    return Track(track_id, [
+        Sighting(f, "tomato", 0.9, (x0 - 8.0 * f, 0.0, 600.0), size, size, math.nan, 1.0, flags, 600.0) for f in frames
+    ])
+
+
+RULE = MergeRule(max_gap=10, max_overlap=8, gate_mm=40.0, size_tolerance=0.25, window=10)
+
+
+def test_fragments_of_one_moving_fruit_are_joined_across_a_gap_and_an_overlap():
+    first, after_gap = moving_track(3, range(0, 20), 400.0), moving_track(7, range(25, 50), 400.0)
+    overlapping = moving_track(9, range(46, 60), 400.0)
+    (joined,) = merge_fragments([first, after_gap, overlapping], RULE)
+    assert joined.track_id == 3 and joined.merged_ids == (7, 9)
+    frames = [s.frame for s in joined.sightings]
+    assert frames == sorted(set(frames)) and len(frames) == 20 + 25 + 10  # frames 46-49 once
+    assert fragment_distance(first, after_gap, RULE) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_tracks_of_other_fruit_are_not_joined():
+    first = moving_track(0, range(0, 20), 400.0)
+    elsewhere = moving_track(1, range(22, 40), 460.0)  # 60 mm off where the first fruit would be
+    larger = moving_track(2, range(22, 40), 400.0, size=90.0)
+    later = moving_track(3, range(35, 60), 400.0)  # 15 frames after the first ended
+    concurrent = moving_track(4, range(5, 30), 400.0)  # shares 15 frames
+    for other in (elsewhere, larger, later, concurrent):
+        assert fragment_distance(first, other, RULE) == math.inf
+        assert len(merge_fragments([first, other], RULE)) == 2
+    only_cut = moving_track(5, range(22, 40), 400.0, flags=int(Flag.EDGE_CUT))  # biased centres: no evidence
+    assert fragment_distance(first, only_cut, RULE) == math.inf
+
+
+def test_the_tracker_reports_a_fruit_lost_for_longer_than_max_misses_once():
+    def run(**options):
+        t = tracker(min_hits=2, max_misses=2, **options)
+        for k in range(25):
+            x = 100 + 10 * k
+            seen = not 10 <= k < 15  # hidden in frames 10-14
+            t.update(frame_result(k, [box_at(x)] * seen, [(x - 320.0, 0.0, 600.0)] * seen))
+        return t.finish()
+
+    assert len(run(merge_fragments=False)) == 2
+    (fruit,) = run()
+    assert len(fruit.sightings) == 20 and fruit.merged_ids == (1,)

@@ -8,7 +8,8 @@ another whose box overlaps is not swapped in. Centres of detections cut by the i
 the shape test (often two fruit in one box) are biased, so they neither move a track's 3D state nor
 face the gate. A track is confirmed (reported) after `min_hits`
 sightings and ends after `max_misses` frames in a row without one; a track that is still unconfirmed
-ends at its first miss.
+ends at its first miss. The reported tracks are then joined where two are fragments of one fruit
+(fieldsize.tracks.merge_fragments: the later starts where and when the earlier ended, at its size).
 """
 
 from __future__ import annotations
@@ -21,11 +22,10 @@ from scipy.optimize import linear_sum_assignment
 
 from fieldsize.evaluate import box_iou
 from fieldsize.protocols import PluginConfig
-from fieldsize.tracks import Sighting, Track, sightings
-from fieldsize.types import Flag, FrameResult
+from fieldsize.tracks import UNRELIABLE_CENTRE, MergeRule, Sighting, Track, merge_fragments, sightings
+from fieldsize.types import FrameResult
 
 _REFUSED = 1e6
-UNRELIABLE_CENTRE = int(Flag.EDGE_CUT | Flag.SHAPE_REJECTED)
 
 
 @dataclass
@@ -70,6 +70,14 @@ class Iou3dTracker:
         smoothing: float = Field(
             0.5, gt=0, le=1, description="Weight of the newest motion in the velocity estimate (1: last step only)."
         )
+        merge_fragments: bool = Field(True, description="Join tracks that are fragments of one fruit's track.")
+        merge_max_gap: int = Field(10, ge=0, description="Fragments: most frames between the end of one and the start of the next.")
+        merge_max_overlap: int = Field(8, ge=0, description="Fragments: most frames both may share.")
+        merge_gate_mm: float = Field(
+            40.0, gt=0, description="Fragments: largest distance of their centres extrapolated to where they meet."
+        )
+        merge_size_tolerance: float = Field(0.25, ge=0, description="Fragments: largest relative difference of their sizes.")
+        merge_window: int = Field(10, ge=2, description="Fragments: sightings at each end that give the extrapolation.")
 
     def __init__(self, config: Config) -> None:
         self.config = config
@@ -169,7 +177,12 @@ class Iou3dTracker:
 
     def tracks(self) -> list[Track]:
         confirmed = [s.track for s in self._active if s.hits >= self.config.min_hits]
-        return sorted(self._ended + confirmed, key=lambda t: t.track_id)
+        found = sorted(self._ended + confirmed, key=lambda t: t.track_id)
+        if not self.config.merge_fragments:
+            return found
+        c = self.config
+        rule = MergeRule(c.merge_max_gap, c.merge_max_overlap, c.merge_gate_mm, c.merge_size_tolerance, c.merge_window)
+        return merge_fragments(found, rule)
 
     def finish(self) -> list[Track]:
         found = self.tracks()
