@@ -270,3 +270,16 @@ def test_the_tracker_reports_a_fruit_lost_for_longer_than_max_misses_once():
     assert len(run(merge_fragments=False)) == 2
     (fruit,) = run()
     assert len(fruit.sightings) == 20 and fruit.merged_ids == (1,)
+
+
+def test_counting_benchmark_accounts_for_every_fused_fruit():
+    from fieldsize.bench.counting import count_row, markdown
+
+    result = count_row(seed=0, frames=60, profile_name="tomato-d435")
+    assert 0 < result.detectable <= result.truth_fruit
+    assert result.found <= result.detectable
+    # every fused fruit is one of: the first on its truth fruit, a duplicate, on no truth fruit, or on a
+    # fruit the detector was not expected to see
+    assert result.found + result.duplicates + result.unmatched <= result.counted
+    assert result.sized <= result.counted
+    assert "| 0 |" in markdown([result], 60, "tomato-d435", "fieldsize bench counting")

@@ -82,3 +82,26 @@ def accuracy(
         write.parent.mkdir(parents=True, exist_ok=True)
         write.write_text(report, encoding="utf-8")
         console.print(f"wrote {write}")
+
+
+@app.command("counting")
+@handle_errors
+def counting(
+    seeds: Annotated[list[int] | None, typer.Option("--seed", help="Row seeds (default 0, 1, 2).")] = None,
+    frames: Annotated[int, typer.Option("--frames", "-n", min=10, help="Frames per row recording.")] = 300,
+    profile: Annotated[str, typer.Option("--profile", "-p", help="Profile with a tracker.")] = DEFAULT_PROFILE,
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """Fruit counted in fruits.csv against the synthetic row's truth (found, duplicates, unmatched)."""
+    from fieldsize.bench.counting import count_row, markdown
+
+    results = []
+    for seed in seeds or [0, 1, 2]:
+        err_console.print(f"counting row seed {seed} ...")
+        results.append(count_row(seed, frames, profile))
+    report = markdown(results, frames, profile, _command_line())
+    typer.echo(report)
+    if write is not None:
+        write.parent.mkdir(parents=True, exist_ok=True)
+        write.write_text(report, encoding="utf-8")
+        console.print(f"wrote {write}")

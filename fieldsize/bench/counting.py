@@ -1,0 +1,127 @@
+"""Counting benchmark: fruits.csv against the synth truth on `row` recordings (issue 5).
+
+Detectable truth fruit: a fruit whose ripeness stage has a skin or blush colour in one of the profile
+detector's HSV ranges (so the detector can see it at all), at least `MIN_VISIBLE` visible in at least
+`MIN_FRAMES` frames. Each fused fruit belongs to the truth fruit that most of its detections matched
+(per frame, one-to-one box matching at IoU >= 0.3), over every track fragment it joined.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import tempfile
+import time
+from collections import Counter, defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from fieldsize import profile as profiles
+from fieldsize.bench.accuracy import synth_recording
+from fieldsize.evaluate import match, read_truth
+from fieldsize.sinks import read_detections_csv
+from fieldsize.survey import survey
+
+MIN_VISIBLE, MIN_FRAMES, MIN_IOU = 0.5, 3, 0.3
+
+
+@dataclass
+class CountResult:
+    seed: int
+    truth_fruit: int
+    detectable: int
+    counted: int
+    sized: int
+    found: int
+    duplicates: int
+    unmatched: int
+    track_ms: float
+
+    @property
+    def error_pct(self) -> float:
+        return 100.0 * (self.counted - self.detectable) / max(self.detectable, 1)
+
+
+def seeable_stages(profile_name: str) -> set[str]:
+    """Ripeness stages of the synth whose colours the profile's colour detector accepts."""
+    from fieldsize.synth.plants import STAGES
+
+    prof, _ = profiles.load(profile_name)
+    detector, _, _ = profiles.build_plugins(prof)
+    cfg = detector.config
+    ranges = [*cfg.ranges, *([cfg.green_range] if getattr(cfg, "green_range", None) else [])]
+    bounds = [b for r in ranges for b in r.bounds()]
+    out = set()
+    for stage, (skin, blush, _amount) in STAGES.items():
+        for rgb in (skin, blush):
+            hsv = cv2.cvtColor(np.uint8(np.round(np.array(rgb) * 255)).reshape(1, 1, 3), cv2.COLOR_RGB2HSV_FULL)
+            if any(cv2.inRange(hsv, lo, hi)[0, 0] for lo, hi in bounds):
+                out.add(stage)
+    return out
+
+
+def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
+    recording = synth_recording("row", seed, frames)
+    truth = read_truth(recording.with_suffix(".truth.csv"))
+    stages = seeable_stages(profile_name)
+    seen: Counter = Counter()
+    all_fruit = set()
+    for cols in truth.values():
+        for fid, ripe, vis in zip(cols["fruit_id"], cols["ripeness"], cols["visible_fraction"]):
+            all_fruit.add(int(fid))
+            if ripe in stages and vis >= MIN_VISIBLE:
+                seen[int(fid)] += 1
+    detectable = {fid for fid, n in seen.items() if n >= MIN_FRAMES}
+    with tempfile.TemporaryDirectory(prefix="fieldsize-count-") as tmp:
+        stats, outputs = survey(str(recording), profile_name, Path(tmp), rerun=False)
+        if outputs.fruits_csv is None:
+            raise ValueError(f"profile {profile_name} has no tracker: nothing to count")
+        detections = read_detections_csv(outputs.detections_csv)
+        import csv
+
+        with open(outputs.fruits_csv, newline="") as f:
+            fruits = list(csv.DictReader(f))
+    by_frame = defaultdict(list)
+    for r in detections:
+        by_frame[r["frame"]].append(r)
+    votes: dict[int, Counter] = defaultdict(Counter)
+    for frame, rows in by_frame.items():
+        cols = truth.get(frame)
+        if cols is None:
+            continue
+        boxes = np.array([[r["x1"], r["y1"], r["x2"], r["y2"]] for r in rows], float)
+        for p, t in match(boxes, cols["xyxy"], MIN_IOU):
+            if rows[p]["track_id"] >= 0:
+                votes[int(rows[p]["track_id"])][int(cols["fruit_id"][t])] += 1
+    owners = []
+    for f in fruits:
+        ids = [int(i) for i in f.get("track_ids", "").split("|") if i] or [int(f["fruit_id"])]
+        v = sum((votes.get(i, Counter()) for i in ids), Counter())
+        owners.append(v.most_common(1)[0][0] if v else None)
+    per_truth = Counter(o for o in owners if o in detectable)
+    return CountResult(
+        seed=seed, truth_fruit=len(all_fruit), detectable=len(detectable), counted=len(fruits),
+        sized=sum(f["sized"] == "1" for f in fruits), found=len(per_truth),
+        duplicates=sum(n - 1 for n in per_truth.values()), unmatched=sum(o is None for o in owners),
+        track_ms=stats.ms_per_frame().get("track", float("nan")),
+    )
+
+
+def markdown(results: list[CountResult], frames: int, profile_name: str, command: str) -> str:
+    lines = [
+        "# Counting fruit on a row", "", f"Command: `{command}`", "",
+        f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, {time.strftime('%Y-%m-%d')}. Synthetic `row` "
+        f"recordings of {frames} frames (640x480), profile `{profile_name}`. Detectable: truth fruit whose ripeness "
+        f"colours the profile's detector accepts, at least {MIN_VISIBLE:.0%} visible in at least {MIN_FRAMES} "
+        "frames. Found: detectable fruit with a fused fruit of their own; duplicates: extra fused fruit on one "
+        "truth fruit; unmatched: fused fruit on no truth fruit.", "",
+        "| seed | truth fruit | detectable | counted | sized | found | duplicates | unmatched | count error | track ms/frame |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in results:
+        lines.append(f"| {r.seed} | {r.truth_fruit} | {r.detectable} | {r.counted} | {r.sized} | {r.found} | "
+                     f"{r.duplicates} | {r.unmatched} | {r.error_pct:+.1f}% | {r.track_ms:.2f} |")
+    return "\n".join(lines) + "\n"
