@@ -15,6 +15,15 @@ from fieldsize.profile import DEFAULT_PROFILE
 app = typer.Typer(help="Benchmarks: speed and accuracy (results go to docs/benchmarks/).", no_args_is_help=True)
 
 
+def _emit(report: str, write: Path | None) -> None:
+    """Print a benchmark's Markdown report and, with --write, save it (docs/benchmarks/ keeps them)."""
+    typer.echo(report)
+    if write is not None:
+        write.parent.mkdir(parents=True, exist_ok=True)
+        write.write_text(report, encoding="utf-8")
+        console.print(f"wrote {write}")
+
+
 def _command_line() -> str:
     return "fieldsize " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
@@ -32,11 +41,7 @@ def speed(
 
     result = run_speed(input, profile, frames)
     report = result.markdown(_command_line())
-    typer.echo(report)
-    if write is not None:
-        write.parent.mkdir(parents=True, exist_ok=True)
-        write.write_text(report, encoding="utf-8")
-        console.print(f"wrote {write}")
+    _emit(report, write)
 
 
 @app.command("accuracy")
@@ -77,11 +82,7 @@ def accuracy(
             pairs.append((sampler_name, sizer_name))
     results, skipped = run_accuracy(plan, pairs, profile, progress=lambda what: err_console.print(f"scoring {what} ..."))
     report = markdown(results, skipped, _command_line(), profile)
-    typer.echo(report)
-    if write is not None:
-        write.parent.mkdir(parents=True, exist_ok=True)
-        write.write_text(report, encoding="utf-8")
-        console.print(f"wrote {write}")
+    _emit(report, write)
 
 
 @app.command("counting")
@@ -100,8 +101,4 @@ def counting(
         err_console.print(f"counting row seed {seed} ...")
         results.append(count_row(seed, frames, profile))
     report = markdown(results, frames, profile, _command_line())
-    typer.echo(report)
-    if write is not None:
-        write.parent.mkdir(parents=True, exist_ok=True)
-        write.write_text(report, encoding="utf-8")
-        console.print(f"wrote {write}")
+    _emit(report, write)
