@@ -2,14 +2,19 @@
 
 Weights: a sighting counts by its depth fill (`depth_valid_fraction`) over the relative variance of its
 depth noise (stereo: sigma_z = z^2 * subpixel / (f * B), so a size's sigma is size * sigma_z / z).
-Sightings cut by the image edge, failing the shape test, or without usable depth do not size a fruit;
+Sightings cut by the image edge, failing the shape test, seen only in part (an outline too hidden to
+complete) or without usable depth do not size a fruit;
 occluded ones count `occluded_weight` as much. The mean is a Huber M-estimate (robust to the odd bad
-sighting). Its 95% interval combines the t-interval of the weighted mean (spread between sightings)
-with the depth-noise model's sigma of that mean, in quadrature. A fruit with fewer than
+sighting). Its 95% interval combines, in quadrature, the t-interval of the weighted mean (spread between
+sightings, their effective number shrunk for the correlation of consecutive frames), the depth-noise
+model's sigma of that mean, and a floor for the error no number of sightings removes
+(`systematic_fraction` of the size). A fruit with fewer than
 `min_sightings` usable sightings is counted but not sized.
 
-Positions are in the colour camera frame of each sighting; with a moving camera their mean is where
-the fruit was at about the middle of its sightings.
+Positions: `center_mm` is in the colour camera frame of each sighting (with a moving camera, where the
+fruit was at about the middle of its sightings); `row_center_mm` is in the survey's row frame, the
+camera's motion estimated from all tracked fruit (fieldsize.camera_motion), so fruit of one survey can
+be mapped, and told apart, along the row.
 """
 
 from __future__ import annotations
@@ -22,11 +27,15 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy import stats as scipy_stats
 
+from fieldsize.camera_motion import CameraPath, estimate_camera_path
 from fieldsize.tracks import Sighting, Track
 from fieldsize.types import Flag
 
-NOT_FOR_SIZE = Flag.EDGE_CUT | Flag.SHAPE_REJECTED | Flag.NO_DEPTH | Flag.OUT_OF_RANGE | Flag.SIZE_FALLBACK
+NOT_FOR_SIZE = (
+    Flag.EDGE_CUT | Flag.SHAPE_REJECTED | Flag.NO_DEPTH | Flag.OUT_OF_RANGE | Flag.SIZE_FALLBACK | Flag.PARTIAL
+)
 HUBER_K = 1.345
+MAX_RHO = 0.8  # beyond this the lag-1 estimate from one short track says more about its drift than its noise
 
 
 class FusionOptions(BaseModel):
@@ -35,6 +44,11 @@ class FusionOptions(BaseModel):
     occluded_weight: float = Field(0.3, ge=0, le=1, description="Weight of an occluded sighting relative to a clear one.")
     baseline_mm: float = Field(50.0, gt=0, description="Stereo baseline of the depth camera (D435: 50 mm).")
     subpixel: float = Field(0.08, gt=0, description="Disparity noise of the depth camera, pixels.")
+    systematic_fraction: float = Field(
+        0.03, ge=0, le=1,
+        description="95% half-width of the sizing error that more sightings do not shrink (the fruit's shape, "
+        "the depth calibration), as a fraction of the size; set it from a sample measured by hand.",
+    )
     rewrite_every: int = Field(30, ge=1, description="Frames between rewrites of fruits.csv during a survey.")
 
 
@@ -54,6 +68,7 @@ class Fruit:
     mass_g: float
     flags: tuple[str, ...]  # of: occluded, edge_cut, few_sightings
     track_ids: tuple[int, ...] = ()  # every track id its detections carry (fruit_id first)
+    row_center_mm: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # in the row frame
 
 
 def huber_mean(values: np.ndarray, weights: np.ndarray, iterations: int = 20) -> float:
@@ -83,14 +98,36 @@ def weighted_median(values: np.ndarray, weights: np.ndarray) -> float:
     return float(values[order][np.searchsorted(cumulative, cumulative[-1] / 2)])
 
 
+def lag1_autocorrelation(residuals: np.ndarray) -> float:
+    """Correlation of each residual with the next (sightings in frame order), clipped to [0, MAX_RHO]."""
+    r = np.asarray(residuals, float)
+    if r.size < 3 or not np.any(r):
+        return 0.0
+    return float(np.clip(np.sum(r[:-1] * r[1:]) / np.sum(r * r), 0.0, MAX_RHO))
+
+
 def t_interval(values: np.ndarray, weights: np.ndarray, mean: float) -> float:
-    """Half-width of the 95% t-interval of a weighted mean (effective sample size (sum w)^2 / sum w^2)."""
+    """Half-width of the 95% t-interval of a weighted mean of sightings in frame order.
+
+    Residuals are clipped at HUBER_K robust SDs (weighted MAD), as the Huber mean clips them, so the
+    odd wrong sighting the mean ignored does not blow up its interval. Effective sample size:
+    (sum w)^2 / sum w^2, shrunk by (1 - rho) / (1 + rho) for the lag-1 autocorrelation rho of the
+    residuals: consecutive frames see a fruit from almost the same place, so their errors are alike and
+    forty sightings are not forty independent measurements.
+    """
     w = weights / weights.sum()
-    n_eff = 1.0 / np.sum(w**2)
-    if n_eff <= 1.0 + 1e-9:
+    r = values - mean
+    scale = 1.4826 * weighted_median(np.abs(r), w)
+    if scale > 1e-9:
+        r = np.clip(r, -HUBER_K * scale, HUBER_K * scale)
+    n = 1.0 / np.sum(w**2)
+    if n < 2.0 - 1e-9:
         return math.nan
-    variance = np.sum(w * (values - mean) ** 2) * n_eff / (n_eff - 1)
-    return float(scipy_stats.t.ppf(0.975, n_eff - 1) * math.sqrt(variance / n_eff))
+    variance = np.sum(w * r**2) * n / (n - 1)
+    rho = lag1_autocorrelation(r)
+    independent = max(1.0, n * (1 - rho) / (1 + rho))
+    # a t quantile below 2 degrees of freedom (12.7 at one) would make one bimodal track's interval useless
+    return float(scipy_stats.t.ppf(0.975, max(independent - 1, 2.0)) * math.sqrt(variance / independent))
 
 
 def relative_depth_sigma(z_mm: np.ndarray, focal_px: np.ndarray, options: FusionOptions) -> np.ndarray:
@@ -111,7 +148,7 @@ def quality_weights(sightings: list[Sighting], options: FusionOptions) -> np.nda
     return weights / weights.max() if weights.max() > 0 else weights
 
 
-def fuse(track: Track, options: FusionOptions) -> Fruit:
+def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -> Fruit:
     s = track.sightings
     weights = quality_weights(s, options)
     flags = np.array([x.flags for x in s], dtype=np.int64)
@@ -120,6 +157,8 @@ def fuse(track: Track, options: FusionOptions) -> Fruit:
     sized = int(used.sum()) >= options.min_sightings
     position_weights = weights if used.any() else np.isfinite(centers).all(axis=1).astype(float)
     center = tuple(huber_mean(centers[:, k], position_weights) for k in range(3))
+    in_row = (path or CameraPath.still()).to_row(np.array([x.frame for x in s]), centers)
+    row_center = tuple(huber_mean(in_row[:, k], position_weights) for k in range(3))
     sizes = {}
     for name in ("height_mm", "width_mm"):
         values = np.array([getattr(x, name) for x in s])
@@ -131,7 +170,9 @@ def fuse(track: Track, options: FusionOptions) -> Fruit:
         rel = relative_depth_sigma(centers[used, 2], np.array([x.focal_px for x in s])[used], options)
         model_sigma = math.sqrt(np.sum((w * v * rel) ** 2)) / w.sum()
         spread = t_interval(v, w, mean)
-        sizes[name] = (mean, math.hypot(0.0 if math.isnan(spread) else spread, 1.96 * model_sigma))
+        floor = options.systematic_fraction * mean
+        sizes[name] = (mean, math.sqrt((0.0 if math.isnan(spread) else spread) ** 2 + (1.96 * model_sigma) ** 2
+                                       + floor**2))
     mass = np.array([x.mass_g for x in s])
     fruit_flags = []
     if np.mean((flags & int(Flag.OCCLUDED)) != 0) > 0.5:
@@ -156,8 +197,10 @@ def fuse(track: Track, options: FusionOptions) -> Fruit:
         mass_g=huber_mean(mass[used], weights[used]) if sized else math.nan,
         flags=tuple(fruit_flags),
         track_ids=(track.track_id, *track.merged_ids),
+        row_center_mm=row_center,  # type: ignore[arg-type]
     )
 
 
 def fuse_all(tracks: list[Track], options: FusionOptions) -> list[Fruit]:
-    return [fuse(t, options) for t in tracks]
+    path = estimate_camera_path(tracks)
+    return [fuse(t, options, path) for t in tracks]

@@ -7,10 +7,14 @@ stay small.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fieldsize.types import Flag, FrameResult
+
+if TYPE_CHECKING:
+    from fieldsize.camera_motion import CameraPath
 
 UNRELIABLE_CENTRE = int(Flag.EDGE_CUT | Flag.SHAPE_REJECTED)
 
@@ -73,46 +77,58 @@ class MergeRule:
 
     max_gap: int  # frames from the end of the earlier track to the start of the later one
     max_overlap: int  # frames both may share (a fruit split into two detections for a moment)
-    gate_mm: float  # largest distance of their centres, extrapolated to the junction
+    gate_mm: float  # largest distance of their row-frame positions
     size_tolerance: float  # largest relative difference of their sizes
-    window: int  # sightings at each end that give the extrapolation and the size
+    window: int  # sightings at each end that give the position and the size
+    max_gap_cut: int = 10  # max_gap for a fragment with no reliable centre (cut by the edge in every frame)
 
 
 def _reliable(sightings: list[Sighting]) -> list[Sighting]:
     return [s for s in sightings if not s.flags & UNRELIABLE_CENTRE and np.all(np.isfinite(s.center_mm))]
 
 
-def _end_state(sightings: list[Sighting], frame: float) -> tuple[np.ndarray, float] | None:
-    """A line fit of the centres of `sightings`, evaluated at `frame`, and their median size."""
+def _located(sightings: list[Sighting]) -> list[Sighting]:
+    return [s for s in sightings if np.all(np.isfinite(s.center_mm))]
+
+
+def _end_state(sightings: list[Sighting], path: CameraPath) -> tuple[np.ndarray, float] | None:
+    """The median row-frame position of `sightings` and their median size."""
     if not sightings:
         return None
-    t = np.array([s.frame for s in sightings], float)
-    c = np.array([s.center_mm for s in sightings])
-    if np.ptp(t) > 0:
-        slope, intercept = np.polyfit(t, c, 1)
-        centre = slope * frame + intercept
-    else:
-        centre = c.mean(axis=0)
+    centres = path.to_row(np.array([s.frame for s in sightings]), np.array([s.center_mm for s in sightings]))
     sizes = [max(s.height_mm, s.width_mm) for s in sightings if np.isfinite([s.height_mm, s.width_mm]).all()]
-    return centre, float(np.median(sizes)) if sizes else np.nan
+    return np.median(centres, axis=0), float(np.median(sizes)) if sizes else np.nan
 
 
-def fragment_distance(a: Track, b: Track, rule: MergeRule) -> float:
-    """How far apart the centres of `a` and the later-starting `b` are where one hands over to the other
-    (mm); inf when they cannot be one fruit: too far apart in time, overlapping too long, or of other size."""
+def fragment_distance(a: Track, b: Track, rule: MergeRule, path: CameraPath) -> float:
+    """How far apart the fruit of `a` and of the later-starting `b` are in the row frame (mm), each placed
+    by its `window` sightings nearest the other; inf when they cannot be one fruit: too far apart in time,
+    overlapping too long, of other size, or farther apart than the gate (or than half the fruit: two
+    fruit cannot be closer than that)."""
     gap = b.first_frame - a.last_frame
     if not -rule.max_overlap <= gap <= rule.max_gap or b.last_frame <= a.last_frame:
         return np.inf
-    junction = (a.last_frame + b.first_frame) / 2
-    end = _end_state(_reliable(a.sightings)[-rule.window :], junction)
-    start = _end_state(_reliable(b.sightings)[: rule.window], junction)
-    if end is None or start is None:
-        return np.inf
-    (ca, sa), (cb, sb) = end, start
+    end = _end_state(_reliable(a.sightings)[-rule.window :], path)
+    start = _end_state(_reliable(b.sightings)[: rule.window], path)
+    if end is not None and start is not None:
+        (ca, sa), (cb, sb) = end, start
+        if not abs(sa - sb) <= rule.size_tolerance * max(sa, sb):
+            return np.inf
+        gate = min(rule.gate_mm, 0.5 * max(sa, sb))
+    else:
+        # A fragment cut by the image edge in every frame has a centre biased towards the image, by up
+        # to a radius, and no size to compare: join it only to a track right beside it in time.
+        if end is None and start is None or gap > rule.max_gap_cut:
+            return np.inf
+        end = end or _end_state(_located(a.sightings)[-rule.window :], path)
+        start = start or _end_state(_located(b.sightings)[: rule.window], path)
+        if end is None or start is None:
+            return np.inf
+        (ca, sa), (cb, sb) = end, start
+        size = np.nanmax([sa, sb]) if np.isfinite([sa, sb]).any() else 0.0
+        gate = rule.gate_mm + 0.5 * size
     distance = float(np.linalg.norm(ca - cb))
-    if distance > rule.gate_mm or not abs(sa - sb) <= rule.size_tolerance * max(sa, sb):
-        return np.inf
-    return distance
+    return distance if distance <= gate else np.inf
 
 
 def _join(a: Track, b: Track) -> Track:
@@ -123,22 +139,24 @@ def _join(a: Track, b: Track) -> Track:
     return Track(a.track_id, [frames[f] for f in sorted(frames)], (*a.merged_ids, b.track_id, *b.merged_ids))
 
 
-def merge_fragments(tracks: list[Track], rule: MergeRule) -> list[Track]:
+def merge_fragments(tracks: list[Track], rule: MergeRule, path: CameraPath) -> list[Track]:
     """Join tracks that are pieces of one fruit's track, closest pair first.
 
-    A fruit loses its track when, for a few frames, it is merged with a neighbour into one detection or
-    cut by the image edge; the track that takes it over starts near where the first one ended, at the
-    same size. Two tracks are joined when the later one starts at most `max_gap` frames after the
-    earlier ends (or overlaps it by at most `max_overlap`), their centres, each extrapolated linearly
-    from its `window` sightings nearest the junction, lie within `gate_mm`, and their sizes differ by
-    at most `size_tolerance`.
+    A fruit loses its track when, for a while, it is hidden behind a leaf, merged with a neighbour into
+    one detection or cut by the image edge; the track that takes it over finds the fruit where the first
+    left it, in the row frame (`path`: the camera's motion, fieldsize.camera_motion), at the same size.
+    Two tracks are joined when the later one starts at most `max_gap` frames after the earlier ends (or
+    overlaps it by at most `max_overlap`), their row-frame positions lie within `gate_mm` and their sizes
+    differ by at most `size_tolerance`.
     """
     merged = sorted(tracks, key=lambda t: t.first_frame)
     while len(merged) > 1:
         best, pair = np.inf, None
         for i, a in enumerate(merged):
             for j in range(i + 1, len(merged)):
-                d = fragment_distance(a, merged[j], rule)
+                if merged[j].first_frame > a.last_frame + rule.max_gap:
+                    break
+                d = fragment_distance(a, merged[j], rule, path)
                 if d < best:
                     best, pair = d, (i, j)
         if pair is None:

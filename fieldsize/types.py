@@ -25,6 +25,7 @@ class Flag(enum.IntFlag):
     OUT_OF_RANGE = enum.auto()  # depth outside the sampler's accepted range
     SIZE_FALLBACK = enum.auto()  # the sizer could not use its method and fell back to the box
     OCCLUDED = enum.auto()  # the fruit looks partly hidden
+    PARTIAL = enum.auto()  # too little of the outline seen to complete it: the size is of the visible part only
 
     @classmethod
     def describe(cls, value: int) -> str:

@@ -73,6 +73,16 @@ def test_summary_numbers_from_the_recording_equal_the_csvs(run_dir: Path) -> Non
             assert lines[f"{prefix} {key} SD"].recording == pytest.approx(sd, abs=0.01)
 
 
+def test_the_recording_maps_each_fruit_in_the_row_frame(run_dir: Path) -> None:
+    fruits = read_rrd_summary(run_dir / "recording.rrd")["fruits"]
+    rows = _csv_rows(run_dir / "fruits.csv")
+    assert fruits is not None and len(fruits["fruit_id"]) == len(rows)
+    for axis in "xyz":
+        assert fruits[f"row_{axis}_mm"] == pytest.approx([float(r[f"row_{axis}_mm"]) for r in rows], abs=0.006)
+    xs = [float(r["row_x_mm"]) for r in rows]
+    assert max(xs) - min(xs) > 200  # 40 frames at 0.3-0.5 m/s: the fruit spread along the row
+
+
 def test_recording_carries_track_ids_per_box_and_in_labels(run_dir: Path) -> None:
     detections = _csv_rows(run_dir / "detections.csv")
     logged = read_rrd_summary(run_dir / "recording.rrd")["per_detection"]["track_id"]
@@ -138,7 +148,9 @@ def test_blueprint_lays_out_colour_depth_3d_and_size_plots() -> None:
             assert isinstance(part, rrb.View)
             views.append((type(part).__name__, str(part.origin), part.contents))
     by_kind = sorted(kind for kind, _, _ in views)
-    assert by_kind == ["Spatial2DView", "Spatial2DView", "Spatial3DView", "TimeSeriesView", "TimeSeriesView"]
+    assert by_kind == ["Spatial2DView", "Spatial2DView", "Spatial3DView", "Spatial3DView", "TimeSeriesView",
+                       "TimeSeriesView"]
+    assert sorted(origin for kind, origin, _ in views if kind == "Spatial3DView") == ["/row", "/world"]
     contents = " ".join(str(c) for _, _, c in views)
     for entity in ("image/color", "image/detections", "image/depth", "sizes/height_mm", "sizes/width_mm"):
         assert entity in contents

@@ -18,6 +18,7 @@ from fieldsize.fusion import (
     quality_weights,
     t_interval,
 )
+from fieldsize.camera_motion import estimate_camera_path
 from fieldsize.tracks import MergeRule, Sighting, Track, fragment_distance, merge_fragments
 from fieldsize.types import (
     CameraIntrinsics,
@@ -106,7 +107,7 @@ def sighting(frame, height=60.0, width=60.0, z=600.0, flags=0, fill=1.0, class_n
 
 
 def test_fusion_is_the_weighted_mean_with_a_t_interval_and_the_depth_noise():
-    options = FusionOptions()
+    options = FusionOptions(systematic_fraction=0.0)
     heights = [58.0, 60.0, 61.0, 62.0, 59.0]
     fruit = fuse(Track(7, [sighting(k, height=h) for k, h in enumerate(heights)]), options)
     assert fruit.sized and fruit.sightings == 5 and fruit.flags == ()
@@ -115,6 +116,18 @@ def test_fusion_is_the_weighted_mean_with_a_t_interval_and_the_depth_noise():
     rel = 600.0 * 0.08 / (385.0 * 50.0)  # sigma_z / z
     model = 1.96 * math.sqrt(sum((h * rel) ** 2 for h in heights)) / 5
     assert fruit.height_ci95_mm == pytest.approx(math.hypot(spread, model), rel=0.02)
+    floored = fuse(Track(7, [sighting(k, height=h) for k, h in enumerate(heights)]), FusionOptions(systematic_fraction=0.03))
+    assert floored.height_ci95_mm == pytest.approx(math.sqrt(spread**2 + model**2 + (0.03 * 60.0) ** 2), rel=0.02)
+
+
+def test_sightings_that_drift_together_count_as_fewer_than_their_number():
+    # A size that wanders slowly across 40 frames (alike from one frame to the next) says less about the
+    # mean than the same 40 values in a shuffled order.
+    rng = np.random.default_rng(0)
+    drifting = 60.0 + 1.5 * np.sin(np.linspace(0, 2 * np.pi, 40))
+    shuffled = rng.permutation(drifting)
+    w = np.ones(40)
+    assert t_interval(drifting, w, drifting.mean()) > 3 * t_interval(shuffled, w, shuffled.mean())
 
 
 def test_huber_mean_resists_an_outlier_and_weights_count():
@@ -232,17 +245,37 @@ def moving_track(track_id: int, frames: range, x0: float, size: float = 60.0, fl
     ])
 
 
-RULE = MergeRule(max_gap=10, max_overlap=8, gate_mm=40.0, size_tolerance=0.25, window=10)
+RULE = MergeRule(max_gap=10, max_overlap=8, gate_mm=40.0, size_tolerance=0.25, window=10, max_gap_cut=10)
+
+
+def merged(tracks: list[Track], rule: MergeRule = RULE) -> list[Track]:
+    return merge_fragments(tracks, rule, estimate_camera_path(tracks))
+
+
+def distance(a: Track, b: Track, rule: MergeRule = RULE) -> float:
+    return fragment_distance(a, b, rule, estimate_camera_path([a, b]))
 
 
 def test_fragments_of_one_moving_fruit_are_joined_across_a_gap_and_an_overlap():
     first, after_gap = moving_track(3, range(0, 20), 400.0), moving_track(7, range(25, 50), 400.0)
     overlapping = moving_track(9, range(46, 60), 400.0)
-    (joined,) = merge_fragments([first, after_gap, overlapping], RULE)
+    (joined,) = merged([first, after_gap, overlapping])
     assert joined.track_id == 3 and joined.merged_ids == (7, 9)
     frames = [s.frame for s in joined.sightings]
     assert frames == sorted(set(frames)) and len(frames) == 20 + 25 + 10  # frames 46-49 once
-    assert fragment_distance(first, after_gap, RULE) == pytest.approx(0.0, abs=1e-6)
+    assert distance(first, after_gap) == pytest.approx(0.0, abs=0.5)
+
+
+def test_a_fruit_hidden_for_longer_is_found_again_where_it_was_in_the_row():
+    # Behind a leaf for 40 frames while the camera drives on: a fruit 35 mm away is another fruit
+    # (closer than half a fruit would be inside it), the same fruit is joined.
+    long_gap = MergeRule(max_gap=60, max_overlap=8, gate_mm=40.0, size_tolerance=0.25, window=10)
+    neighbours = [moving_track(10 + k, range(0, 100), x0) for k, x0 in enumerate((100.0, 700.0))]  # give the motion
+    first, again, other = moving_track(0, range(0, 20), 400.0), moving_track(1, range(60, 80), 400.0), moving_track(
+        2, range(60, 80), 435.0)
+    assert len(merged([first, again, *neighbours], long_gap)) == 3
+    assert len(merged([first, other, *neighbours], long_gap)) == 4
+    assert len(merged([first, again, *neighbours])) == 4  # RULE's max_gap of 10 frames
 
 
 def test_tracks_of_other_fruit_are_not_joined():
@@ -252,10 +285,23 @@ def test_tracks_of_other_fruit_are_not_joined():
     later = moving_track(3, range(35, 60), 400.0)  # 15 frames after the first ended
     concurrent = moving_track(4, range(5, 30), 400.0)  # shares 15 frames
     for other in (elsewhere, larger, later, concurrent):
-        assert fragment_distance(first, other, RULE) == math.inf
-        assert len(merge_fragments([first, other], RULE)) == 2
-    only_cut = moving_track(5, range(22, 40), 400.0, flags=int(Flag.EDGE_CUT))  # biased centres: no evidence
-    assert fragment_distance(first, only_cut, RULE) == math.inf
+        assert distance(first, other) == math.inf
+        assert len(merged([first, other])) == 2
+
+
+def test_a_fragment_cut_by_the_edge_joins_only_the_track_right_beside_it():
+    # Every sighting cut by the image edge: its centre is biased by up to a radius and its size is wrong.
+    cut = int(Flag.EDGE_CUT)
+    first = moving_track(0, range(0, 20), 400.0)
+    beside = moving_track(1, range(20, 26), 425.0, size=35.0, flags=cut)  # 25 mm bias, a cut size
+    far = moving_track(2, range(20, 26), 500.0, size=35.0, flags=cut)  # 100 mm off
+    late = moving_track(3, range(31, 37), 425.0, size=35.0, flags=cut)  # 11 frames later
+    assert distance(first, beside) == pytest.approx(25.0, abs=1.0)
+    assert len(merged([first, beside])) == 1
+    for other in (far, late):
+        assert distance(first, other) == math.inf
+    both_cut = moving_track(4, range(0, 20), 400.0, flags=cut)
+    assert distance(both_cut, beside) == math.inf  # nothing reliable on either side
 
 
 def test_the_tracker_reports_a_fruit_lost_for_longer_than_max_misses_once():
@@ -283,3 +329,35 @@ def test_counting_benchmark_accounts_for_every_fused_fruit():
     assert result.found + result.duplicates + result.unmatched <= result.counted
     assert result.sized <= result.counted
     assert "| 0 |" in markdown([result], 60, "tomato-d435", "fieldsize bench counting")
+
+
+def test_fruit_lie_in_the_row_frame_as_far_apart_as_they_really_hang(tracked_row):
+    # Distances are the same in every frame: the row-frame distance of two fruit should equal their true
+    # distance in any frame that saw both, though the camera moved between their sightings.
+    from fieldsize.evaluate import match, read_truth
+    from fieldsize.sinks import read_detections_csv
+
+    recording, _, outputs = tracked_row
+    truth = read_truth(recording.with_name("row.truth.csv"))
+    rows = read_detections_csv(outputs.detections_csv)
+    votes: dict[int, Counter] = {}
+    for f, t in truth.items():
+        frame_rows = [r for r in rows if r["frame"] == f]
+        if frame_rows:
+            pred = np.array([[r["x1"], r["y1"], r["x2"], r["y2"]] for r in frame_rows])
+            for p, q in match(pred, t["xyxy"], 0.3):
+                votes.setdefault(frame_rows[p]["track_id"], Counter())[int(t["fruit_id"][q])] += 1
+    placed = {}
+    for fruit in read_csv(outputs.fruits_csv):
+        if fruit["sized"] == "1":
+            placed[votes[int(fruit["fruit_id"])].most_common(1)[0][0]] = np.array(
+                [float(fruit[f"row_{a}_mm"]) for a in "xyz"])
+    errors = []
+    for t in truth.values():
+        where = {int(fid): np.array([t["x_mm"][i], t["y_mm"][i], t["z_mm"][i]]) for i, fid in enumerate(t["fruit_id"])}
+        both = sorted(set(where) & set(placed))
+        for i, a in enumerate(both):
+            for b in both[i + 1 :]:
+                errors.append(np.linalg.norm(placed[a] - placed[b]) - np.linalg.norm(where[a] - where[b]))
+    assert len(errors) > 20
+    assert np.sqrt(np.mean(np.square(errors))) < 8.0 and np.max(np.abs(errors)) < 25.0

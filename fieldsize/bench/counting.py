@@ -39,6 +39,10 @@ class CountResult:
     duplicates: int
     unmatched: int
     track_ms: float
+    detection_size_rmse: float  # height and width of every sized detection on a truth fruit
+    fused_size_rmse: float  # of every sized fruit on a truth fruit
+    sized_on_truth: int
+    ci95_coverage: float  # share of those sizes (h and w) within their 95% interval of the truth
 
     @property
     def error_pct(self) -> float:
@@ -88,26 +92,47 @@ def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
     for r in detections:
         by_frame[r["frame"]].append(r)
     votes: dict[int, Counter] = defaultdict(Counter)
+    true_size: dict[int, tuple[float, float]] = {}
+    detection_errors = []
     for frame, rows in by_frame.items():
         cols = truth.get(frame)
         if cols is None:
             continue
+        for fid, h, w in zip(cols["fruit_id"], cols["height_mm"], cols["width_mm"]):
+            true_size[int(fid)] = (float(h), float(w))
         boxes = np.array([[r["x1"], r["y1"], r["x2"], r["y2"]] for r in rows], float)
         for p, t in match(boxes, cols["xyxy"], MIN_IOU):
             if rows[p]["track_id"] >= 0:
                 votes[int(rows[p]["track_id"])][int(cols["fruit_id"][t])] += 1
+            h, w = rows[p]["height_mm"], rows[p]["width_mm"]
+            if np.isfinite([h, w]).all():
+                detection_errors += [h - cols["height_mm"][t], w - cols["width_mm"][t]]
     owners = []
     for f in fruits:
         ids = [int(i) for i in f.get("track_ids", "").split("|") if i] or [int(f["fruit_id"])]
         v = sum((votes.get(i, Counter()) for i in ids), Counter())
         owners.append(v.most_common(1)[0][0] if v else None)
     per_truth = Counter(o for o in owners if o in detectable)
+    fused_errors, covered = [], []
+    for f, owner in zip(fruits, owners):
+        if owner is None or f["sized"] != "1":
+            continue
+        for axis, truth_value in zip(("height", "width"), true_size[owner]):
+            error = float(f[f"{axis}_mm"]) - truth_value
+            fused_errors.append(error)
+            covered.append(abs(error) <= float(f[f"{axis}_ci95_mm"]))
     return CountResult(
         seed=seed, truth_fruit=len(all_fruit), detectable=len(detectable), counted=len(fruits),
         sized=sum(f["sized"] == "1" for f in fruits), found=len(per_truth),
         duplicates=sum(n - 1 for n in per_truth.values()), unmatched=sum(o is None for o in owners),
         track_ms=stats.ms_per_frame().get("track", float("nan")),
+        detection_size_rmse=_rms(detection_errors), fused_size_rmse=_rms(fused_errors),
+        sized_on_truth=len(fused_errors) // 2, ci95_coverage=float(np.mean(covered)) if covered else float("nan"),
     )
+
+
+def _rms(errors: list[float]) -> float:
+    return float(np.sqrt(np.mean(np.square(errors)))) if errors else float("nan")
 
 
 def markdown(results: list[CountResult], frames: int, profile_name: str, command: str) -> str:
@@ -118,10 +143,21 @@ def markdown(results: list[CountResult], frames: int, profile_name: str, command
         f"colours the profile's detector accepts, at least {MIN_VISIBLE:.0%} visible in at least {MIN_FRAMES} "
         "frames. Found: detectable fruit with a fused fruit of their own; duplicates: extra fused fruit on one "
         "truth fruit; unmatched: fused fruit on no truth fruit.", "",
-        "| seed | truth fruit | detectable | counted | sized | found | duplicates | unmatched | count error | track ms/frame |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "| seed | truth fruit | detectable | counted | sized | found | duplicates | unmatched | count error | "
+        "size RMSE per detection | size RMSE fused | 95% interval coverage | track ms/frame |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in results:
         lines.append(f"| {r.seed} | {r.truth_fruit} | {r.detectable} | {r.counted} | {r.sized} | {r.found} | "
-                     f"{r.duplicates} | {r.unmatched} | {r.error_pct:+.1f}% | {r.track_ms:.2f} |")
+                     f"{r.duplicates} | {r.unmatched} | {r.error_pct:+.1f}% | {r.detection_size_rmse:.1f} | "
+                     f"{r.fused_size_rmse:.1f} | {r.ci95_coverage:.0%} | {r.track_ms:.2f} |")
+    detectable, counted = sum(r.detectable for r in results), sum(r.counted for r in results)
+    lines += [
+        "", f"All seeds: {counted} counted of {detectable} detectable ({100 * (counted - detectable) / max(detectable, 1):+.1f}%), "
+        f"{sum(r.found for r in results)} found, {sum(r.duplicates for r in results)} duplicates, "
+        f"{sum(r.unmatched for r in results)} on no truth fruit.", "",
+        "Sizes (mm, height and width pooled): per detection, every sized detection matched to a truth fruit "
+        "(IoU >= 0.3); fused, every sized fruit of fruits.csv on its truth fruit; coverage, the share of "
+        "fused sizes whose 95% interval holds the truth.",
+    ]
     return "\n".join(lines) + "\n"

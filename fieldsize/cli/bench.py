@@ -88,7 +88,7 @@ def accuracy(
 @app.command("counting")
 @handle_errors
 def counting(
-    seeds: Annotated[list[int] | None, typer.Option("--seed", help="Row seeds (default 0, 1, 2).")] = None,
+    seeds: Annotated[list[int] | None, typer.Option("--seed", help="Row seeds (default 0-5).")] = None,
     frames: Annotated[int, typer.Option("--frames", "-n", min=10, help="Frames per row recording.")] = 300,
     profile: Annotated[str, typer.Option("--profile", "-p", help="Profile with a tracker.")] = DEFAULT_PROFILE,
     write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
@@ -97,7 +97,7 @@ def counting(
     from fieldsize.bench.counting import count_row, markdown
 
     results = []
-    for seed in seeds or [0, 1, 2]:
+    for seed in seeds or list(range(6)):
         err_console.print(f"counting row seed {seed} ...")
         results.append(count_row(seed, frames, profile))
     report = markdown(results, frames, profile, _command_line())

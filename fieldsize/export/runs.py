@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 from fieldsize.errors import SourceError
-from fieldsize.sinks.fruits_csv import COLUMNS
 
 
 @dataclass(frozen=True)
@@ -34,6 +33,9 @@ class Run:
     fruits: list[FruitRecord]
 
 
+NEEDED = ("fruit_id", "class_name", "sized", "height_mm", "width_mm", "height_ci95_mm", "width_ci95_mm", "mass_g")
+
+
 def _float(cell: str) -> float:
     return float(cell) if cell.strip() else math.nan
 
@@ -42,7 +44,7 @@ def read_fruits_csv(path: Path, run: str) -> list[FruitRecord]:
     try:
         with open(path, newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
-            missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
+            missing = [c for c in NEEDED if c not in (reader.fieldnames or [])]
             if missing:
                 raise SourceError(f"{path}: not a fieldsize fruits CSV (lacks {', '.join(missing)})")
             return [

@@ -26,6 +26,7 @@ def review_blueprint() -> rrb.Blueprint:
     colour = rrb.Spatial2DView(name="colour, boxes, track ids", origin=IMAGE, contents=[f"/{COLOR}", f"/{DETECTIONS}"])
     depth = rrb.Spatial2DView(name="depth", origin=IMAGE, contents=[f"/{DEPTH}"])
     world = rrb.Spatial3DView(name="3D: camera and fruit", origin="/world")
+    row = rrb.Spatial3DView(name="row map: one point per fruit", origin="/row")
     sizes = rrb.TimeSeriesView(
         name="mean size per frame (mm)", origin="/sizes", contents=[f"/{HEIGHT_SERIES}", f"/{WIDTH_SERIES}"]
     )
@@ -33,7 +34,7 @@ def review_blueprint() -> rrb.Blueprint:
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(colour, depth, column_shares=[3, 2]),
-            rrb.Horizontal(world, rrb.Vertical(sizes, counts), column_shares=[3, 2]),
+            rrb.Horizontal(world, row, rrb.Vertical(sizes, counts), column_shares=[2, 2, 2]),
             row_shares=[3, 2],
         ),
         rrb.TimePanel(expanded=True),

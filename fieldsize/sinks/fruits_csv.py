@@ -20,7 +20,7 @@ from fieldsize.types import FrameResult
 COLUMNS = (
     "fruit_id", "class_name", "sightings", "sized", "first_frame", "last_frame", "x_mm", "y_mm", "z_mm",
     "height_mm", "width_mm", "height_ci95_mm", "width_ci95_mm", "mass_g", "flags",
-    "track_ids",
+    "track_ids", "row_x_mm", "row_y_mm", "row_z_mm",
 )
 
 
@@ -33,7 +33,7 @@ def fruit_row(f: Fruit) -> list[str]:
         str(f.fruit_id), f.class_name, str(f.sightings), "1" if f.sized else "0", str(f.first_frame),
         str(f.last_frame), *(_number(v, 2) for v in f.center_mm), _number(f.height_mm, 2), _number(f.width_mm, 2),
         _number(f.height_ci95_mm, 2), _number(f.width_ci95_mm, 2), _number(f.mass_g, 1), "|".join(f.flags),
-        "|".join(map(str, f.track_ids)),
+        "|".join(map(str, f.track_ids)), *(_number(v, 2) for v in f.row_center_mm),
     ]
 
 

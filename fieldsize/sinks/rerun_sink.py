@@ -56,6 +56,7 @@ CAMERA = "world/camera"
 CALIBRATION = "world/camera/calibration"
 FRUIT = "world/fruit"
 FUSED_FRUITS = "fruits"
+ROW_MAP = "row/fruits"
 HEIGHT_SERIES = "sizes/height_mm"
 WIDTH_SERIES = "sizes/width_mm"
 COUNT_SERIES = "stats/detections"
@@ -279,6 +280,19 @@ class RerunSink:
                 height_mm=pa.array([f.height_mm for f in fruits], pa.float64()),
                 width_mm=pa.array([f.width_mm for f in fruits], pa.float64()),
                 flags=pa.array(["|".join(f.flags) for f in fruits], pa.string()),
+                row_x_mm=pa.array([f.row_center_mm[0] for f in fruits], pa.float64()),
+                row_y_mm=pa.array([f.row_center_mm[1] for f in fruits], pa.float64()),
+                row_z_mm=pa.array([f.row_center_mm[2] for f in fruits], pa.float64()),
+            ),
+            static=True,
+        )
+        placed = [f for f in fruits if np.isfinite(f.row_center_mm).all()]
+        rec.log(
+            ROW_MAP,
+            rr.Points3D(
+                [np.asarray(f.row_center_mm) / 1000.0 for f in placed] or np.zeros((0, 3)),
+                radii=[f.width_mm / 2000.0 if np.isfinite(f.width_mm) else FALLBACK_RADIUS_M for f in placed],
+                labels=[box_label(f.class_name, f.height_mm, f.width_mm, f.fruit_id) for f in placed],
             ),
             static=True,
         )

@@ -35,7 +35,9 @@ from fieldsize.sinks.rerun_sink import (
 
 IMAGE_PAYLOADS = ["EncodedImage:blob", "DepthImage:buffer"]
 PER_BOX = ("height_mm", "width_mm", "depth_mm", "confidence", "flags", "track_id")
-FRUIT_FIELDS = ("fruit_id", "class_name", "sightings", "sized", "height_mm", "width_mm", "flags")
+FRUIT_FIELDS = (
+    "fruit_id", "class_name", "sightings", "sized", "height_mm", "width_mm", "flags", "row_x_mm", "row_y_mm", "row_z_mm",
+)
 
 
 @dataclass(frozen=True)

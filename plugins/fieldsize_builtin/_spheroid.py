@@ -81,6 +81,10 @@ def lateral_frame(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ex, ey
 
 
+MIN_COMPLETABLE = 0.5
+CONTINUES_MM = 6.0  # a step smaller than this from the outline outwards is the same surface running on
+
+
 @dataclass(frozen=True)
 class CompletedSilhouettes:
     """Boxes (pixel-edge coordinates) of each fruit's whole silhouette, and which were partly hidden."""
@@ -88,6 +92,13 @@ class CompletedSilhouettes:
     xyxy: np.ndarray  # (N, 4)
     occluded: np.ndarray  # (N,) bool: part of the outline was hidden (nearer object or image border)
     completed: np.ndarray  # (N,) bool: the hidden part was filled in from an ellipse through the rest
+    true_edge_fraction: np.ndarray  # (N,) share of the outline where the fruit really ends (NaN: not known)
+
+    @property
+    def partial(self) -> np.ndarray:
+        """Too little of the outline seen to stand for the whole fruit: not completed, or completed from an
+        ellipse through less than MIN_COMPLETABLE of it."""
+        return self.occluded & (~self.completed | ~(self.true_edge_fraction >= MIN_COMPLETABLE))
 
 
 def _outline_is_true_edge(
@@ -97,22 +108,30 @@ def _outline_is_true_edge(
     """For each outline point: is it where the fruit really ends (not where something hides it)?
 
     Just outside a true edge lies something farther away, or no depth at all (the stereo shadow); just
-    outside a hidden edge lies something nearer (a leaf, another fruit) or the image border.
+    outside a hidden edge lies something nearer (a leaf, another fruit) or the image border. Where the
+    surface just runs on at the depth of the outline (a blush patch the colour gate took for the whole
+    fruit, a fruit touching it at the same distance) the outline is not the fruit's edge either.
     """
     h, w = depth.shape
     p = contour.astype(np.float64)
     normal = p - centroid
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
     on_border = (p[:, 0] <= 0) | (p[:, 1] <= 0) | (p[:, 0] >= w - 1) | (p[:, 1] >= h - 1)
+
+    def depth_at(points: np.ndarray) -> np.ndarray:
+        q = np.rint(points).astype(np.intp)
+        return depth[np.clip(q[:, 1], 0, h - 1), np.clip(q[:, 0], 0, w - 1)] * mm_per_unit
+
+    edge = depth_at(p - step_px * normal)  # just inside, past the mixed pixels
     nearer = np.zeros(len(p), bool)
+    continues = (edge > 0)
     # Look a few pixels out, past the mixed pixels at the edge itself.
     for k in (1.0, 2.0, 3.0):
-        outside = np.rint(p + k * step_px * normal).astype(np.intp)
-        ox = np.clip(outside[:, 0], 0, w - 1)
-        oy = np.clip(outside[:, 1], 0, h - 1)
-        beyond = depth[oy, ox] * mm_per_unit
+        beyond = depth_at(p + k * step_px * normal)
         nearer |= (beyond > 0) & (beyond < fruit_mm - tol_mm)
-    return ~(on_border | nearer)
+        if k == 1.0:  # the surface right outside; farther out a fruit curves away
+            continues &= (beyond > 0) & (np.abs(beyond - edge) < CONTINUES_MM)
+    return ~(on_border | nearer | continues)
 
 
 def complete_silhouettes(
@@ -135,8 +154,9 @@ def complete_silhouettes(
     n = len(detections)
     occluded = np.zeros(n, bool)
     completed = np.zeros(n, bool)
+    true_fraction = np.full(n, np.nan)
     if detections.mask is None:
-        return CompletedSilhouettes(xyxy, occluded, completed)
+        return CompletedSilhouettes(xyxy, occluded, completed, true_fraction)
     for i in range(n):
         rows, cols = detections.box_slices(i, depth.shape)
         mask = detections.mask[i][rows, cols]
@@ -155,6 +175,7 @@ def complete_silhouettes(
         tol_mm = max(5.0, 0.3 * radius_mm)
         centroid = contour.mean(axis=0)
         true_edge = _outline_is_true_edge(depth, mm_per_unit, contour, centroid, fruit_mm, tol_mm, step_px)
+        true_fraction[i] = true_edge.mean()
         if true_edge.mean() >= min_true_fraction:
             continue
         occluded[i] = True
@@ -177,4 +198,4 @@ def complete_silhouettes(
             continue  # an ellipse through a short arc: not trustworthy
         xyxy[i] = grown
         completed[i] = True
-    return CompletedSilhouettes(xyxy, occluded, completed)
+    return CompletedSilhouettes(xyxy, occluded, completed, true_fraction)

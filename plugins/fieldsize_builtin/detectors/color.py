@@ -7,7 +7,9 @@ removes specks, closing bridges small gaps, connected components within an area 
 detections. Each detection's mask is its component with holes filled (a specular highlight is
 unsaturated and would otherwise be a hole), every hole by default, or only those under
 `fill_holes_px` (seed 002: 300 px). Confidence is the solidity of that mask (area / convex hull area):
-about 1 for a whole round fruit, lower for merged or ragged blobs. Touching fruit are not split.
+about 1 for a whole round fruit, lower for merged or ragged blobs. Touching fruit are split only on request:
+where the outline pinches (`split_touching`), and where one fruit hides part of another behind it, along
+the depth steps at the front fruit's outline (`split_depth_edges`).
 
 Seed 002's shape steps are options, off by default: the 1-D stalk filter (`stalk_filter`) before the
 components, and the four moment-ellipse tests after them. Fruit that fail the tests are kept and
@@ -28,6 +30,7 @@ from typing_extensions import Self
 from fieldsize.protocols import PluginConfig
 from fieldsize.types import Detections, Flag, Frame
 from fieldsize_builtin._common import moment_ellipse
+from fieldsize_builtin.detectors._depth_split import split_at_depth_edges
 
 Degrees = Annotated[float, Field(ge=0.0, le=360.0)]
 Unit = Annotated[float, Field(ge=0.0, le=1.0)]
@@ -218,6 +221,31 @@ def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) ->
     return parts
 
 
+def _outline_solidity(outline: np.ndarray) -> float:
+    hull_area = cv2.contourArea(cv2.convexHull(outline))
+    return min(1.0, cv2.contourArea(outline) / hull_area) if hull_area > 0 else 0.0
+
+
+def _solidity(mask: np.ndarray) -> float:
+    """Area / convex hull area of a mask's largest outline."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    return _outline_solidity(max(contours, key=len))
+
+
+def _solidity_behind(parts: list[np.ndarray], depth_mm: np.ndarray) -> list[float]:
+    """Each depth part's solidity counting the nearer parts' pixels inside its convex hull as its own: a crescent
+    peeking out behind another fruit is one fruit, not two touching."""
+    valid = np.isfinite(depth_mm) & (depth_mm > 0)
+    z = [float(np.median(depth_mm[p & valid])) if (p & valid).any() else np.inf for p in parts]
+    out = []
+    for p, zp in zip(parts, z):
+        hull = np.zeros(p.shape, np.uint8)
+        cv2.fillConvexPoly(hull, cv2.convexHull(cv2.findNonZero(p.view(np.uint8))), 1)
+        nearer = np.logical_or.reduce([q for q, zq in zip(parts, z) if zq < zp] + [p])
+        out.append(min(1.0, float((nearer & (hull > 0)).sum()) / max(int(hull.sum()), 1)))
+    return out
+
+
 def _ellipse_kernel(diameter_px: float) -> np.ndarray:
     size = 2 * int(diameter_px / 2) + 1  # odd, so the kernel is centred and the mask does not shift
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
@@ -289,6 +317,26 @@ class ColorDetector:
             lt=1.0,
             description="Two centres are different fruit when the blob between them narrows below this "
             "fraction of the smaller one's radius.",
+        )
+        split_depth_edges: bool = Field(
+            False,
+            description="Split blobs along depth steps (one fruit in front of another) before split_touching, "
+            "with the depth aligned to colour; pixels without depth never cut. Parts smaller than min_area_px "
+            "join their nearest neighbour.",
+        )
+        depth_jump_mm: float = Field(
+            15.0,
+            gt=0.0,
+            le=1000.0,
+            description="Smallest depth step between neighbouring pixels that cuts a blob, in mm (fruit hiding "
+            "fruit: typically 10-40 mm at 0.6-0.9 m).",
+        )
+        depth_jump_sigmas: float = Field(
+            6.0,
+            ge=0.0,
+            le=100.0,
+            description="A step must also exceed this many times the stereo depth noise at its distance, "
+            "z^2 * 0.08 / (f * B) with a D435's f = 383 px and B = 50 mm (about 2 mm at 0.7 m).",
         )
         min_area_px: int = Field(
             150,
@@ -379,7 +427,37 @@ class ColorDetector:
             mask = stalk_filter(mask, self._stalk_px)
         return mask
 
-    def _components(self, mask: np.ndarray, full_shape: tuple[int, int]) -> list[_Component]:
+    def _depth(self, frame: Frame, mask_shape: tuple[int, int]) -> np.ndarray | None:
+        """Raw depth on the mask's pixel grid (the centre sample of each downscaled pixel), or None."""
+        if not self.config.split_depth_edges:
+            return None
+        s = self.config.downscale
+        depth = frame.depth[s // 2 :: s, s // 2 :: s][: mask_shape[0], : mask_shape[1]]
+        return depth if depth.any() else None
+
+    def _split(self, roi: np.ndarray, depth_mm: np.ndarray | None, solidity: float, scale: float) -> list[np.ndarray]:
+        """One component's mask as one mask per fruit: cut at depth steps, then where the outline pinches."""
+        min_area = self.config.min_area_px / (scale * scale)
+        parts = [roi]
+        if depth_mm is not None:
+            parts = split_at_depth_edges(roi, depth_mm, min_area, self.config.depth_jump_mm,
+                                         self.config.depth_jump_sigmas)
+        if not self.config.split_touching:
+            return parts
+        min_radius = np.sqrt(min_area / np.pi)
+        out = []
+        solidities = [solidity] if len(parts) == 1 else _solidity_behind(parts, depth_mm)
+        for part, part_solidity in zip(parts, solidities):
+            if part_solidity < self.config.split_solidity:
+                out.extend(split_touching(part, min_radius, self.config.split_neck_ratio))
+            else:
+                out.append(part)
+        return out
+
+    def _components(
+        self, mask: np.ndarray, full_shape: tuple[int, int], depth: np.ndarray | None = None,
+        mm_per_unit: float = 1.0,
+    ) -> list[_Component]:
         n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=cv2.CV_32S)
         h, w = full_shape
         sy, sx = h / mask.shape[0], w / mask.shape[1]
@@ -393,14 +471,12 @@ class ColorDetector:
             outline = max(contours, key=len)
             if self._hole_limit_px is None:
                 cv2.drawContours(roi, [outline], -1, 1, thickness=cv2.FILLED)  # fills holes (highlights)
-            hull_area = cv2.contourArea(cv2.convexHull(outline))
-            solidity = min(1.0, cv2.contourArea(outline) / hull_area) if hull_area > 0 else 0.0
-            if self.config.split_touching and solidity < self.config.split_solidity:
-                min_radius = np.sqrt(self.config.min_area_px / np.pi) / max(sx, sy)
-                parts = split_touching(roi.astype(bool), min_radius, self.config.split_neck_ratio)
-                if len(parts) > 1:
-                    out.extend(self._part(part, x, y, sx, sy, full_shape) for part in parts)
-                    continue
+            solidity = _outline_solidity(outline)
+            roi_depth = None if depth is None else depth[y : y + bh, x : x + bw] * np.float32(mm_per_unit)
+            parts = self._split(roi.astype(bool), roi_depth, solidity, max(sx, sy))
+            if len(parts) > 1:
+                out.extend(self._part(part, x, y, sx, sy, full_shape) for part in parts)
+                continue
             out.append(self._scaled(roi.astype(bool), (x, y, bw, bh), solidity, sx, sy, full_shape))
         return out
 
@@ -423,11 +499,8 @@ class ColorDetector:
         ys, xs = np.nonzero(part)
         r0, r1, c0, c1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
         roi = part[r0:r1, c0:c1]
-        contours, _ = cv2.findContours(roi.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        outline = max(contours, key=len)
-        hull_area = cv2.contourArea(cv2.convexHull(outline))
-        solidity = min(1.0, cv2.contourArea(outline) / hull_area) if hull_area > 0 else 0.0
-        return self._scaled(roi, (x + int(c0), y + int(r0), int(c1 - c0), int(r1 - r0)), solidity, sx, sy, full_shape)
+        return self._scaled(roi, (x + int(c0), y + int(r0), int(c1 - c0), int(r1 - r0)), _solidity(roi), sx, sy,
+                            full_shape)
 
     def detect(self, frame: Frame) -> Detections:
         rgb = frame.color
@@ -435,7 +508,8 @@ class ColorDetector:
         s = self.config.downscale
         if s > 1:
             rgb = cv2.resize(rgb, (w // s, h // s), interpolation=cv2.INTER_AREA)
-        components = self._components(self._clean(self._colour_mask(rgb)), (h, w))
+        mask = self._clean(self._colour_mask(rgb))
+        components = self._components(mask, (h, w), self._depth(frame, mask.shape), frame.depth_mm_per_unit)
         n = len(components)
         if n == 0:
             return Detections.empty()

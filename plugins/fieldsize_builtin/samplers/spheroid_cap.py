@@ -100,6 +100,7 @@ class SpheroidCap:
         radius = np.full(n, np.nan)
         fill = np.zeros(n)
         flags = np.where(whole.occluded, int(Flag.OCCLUDED), 0).astype(np.int64)
+        flags[whole.partial] |= Flag.PARTIAL
         region_out = np.zeros((n, *frame.shape), bool)
         for i in range(n):
             box = detections.box_slices(i, frame.shape)

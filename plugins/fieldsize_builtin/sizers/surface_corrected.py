@@ -53,6 +53,7 @@ class SurfaceCorrected:
                 whole = complete_silhouettes(frame, detections)
                 xyxy = whole.xyxy
                 flags[whole.occluded] |= Flag.OCCLUDED
+                flags[whole.partial] |= Flag.PARTIAL
         sil = silhouette(frame.intrinsics, xyxy)
         distance = centre_from_front(samples.depth_mm, sil)
         if self.config.use_sampler_centre and samples.center_mm is not None:

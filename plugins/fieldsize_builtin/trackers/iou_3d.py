@@ -9,7 +9,8 @@ the shape test (often two fruit in one box) are biased, so they neither move a t
 face the gate. A track is confirmed (reported) after `min_hits`
 sightings and ends after `max_misses` frames in a row without one; a track that is still unconfirmed
 ends at its first miss. The reported tracks are then joined where two are fragments of one fruit
-(fieldsize.tracks.merge_fragments: the later starts where and when the earlier ended, at its size).
+(fieldsize.tracks.merge_fragments: the later finds the fruit where the earlier left it, in the row frame
+of fieldsize.camera_motion, soon after, at its size).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 from pydantic import Field
 from scipy.optimize import linear_sum_assignment
 
+from fieldsize.camera_motion import estimate_camera_path
 from fieldsize.evaluate import box_iou
 from fieldsize.protocols import PluginConfig
 from fieldsize.tracks import UNRELIABLE_CENTRE, MergeRule, Sighting, Track, merge_fragments, sightings
@@ -71,13 +73,21 @@ class Iou3dTracker:
             0.5, gt=0, le=1, description="Weight of the newest motion in the velocity estimate (1: last step only)."
         )
         merge_fragments: bool = Field(True, description="Join tracks that are fragments of one fruit's track.")
-        merge_max_gap: int = Field(10, ge=0, description="Fragments: most frames between the end of one and the start of the next.")
+        merge_max_gap: int = Field(
+            60, ge=0, description="Fragments: most frames between the end of one and the start of the next (a fruit hidden "
+            "behind a leaf for a while)."
+        )
+        merge_max_gap_cut: int = Field(
+            10, ge=0, description="Fragments: most frames between a fragment cut by the image edge in every frame and "
+            "the track it belongs to."
+        )
         merge_max_overlap: int = Field(8, ge=0, description="Fragments: most frames both may share.")
         merge_gate_mm: float = Field(
-            40.0, gt=0, description="Fragments: largest distance of their centres extrapolated to where they meet."
+            40.0, gt=0, description="Fragments: largest distance of their positions in the row frame (the camera's "
+            "motion estimated from the tracked fruit); never more than half the fruit's size."
         )
         merge_size_tolerance: float = Field(0.25, ge=0, description="Fragments: largest relative difference of their sizes.")
-        merge_window: int = Field(10, ge=2, description="Fragments: sightings at each end that give the extrapolation.")
+        merge_window: int = Field(10, ge=2, description="Fragments: sightings at each end that give position and size.")
 
     def __init__(self, config: Config) -> None:
         self.config = config
@@ -181,8 +191,9 @@ class Iou3dTracker:
         if not self.config.merge_fragments:
             return found
         c = self.config
-        rule = MergeRule(c.merge_max_gap, c.merge_max_overlap, c.merge_gate_mm, c.merge_size_tolerance, c.merge_window)
-        return merge_fragments(found, rule)
+        rule = MergeRule(c.merge_max_gap, c.merge_max_overlap, c.merge_gate_mm, c.merge_size_tolerance, c.merge_window,
+                         c.merge_max_gap_cut)
+        return merge_fragments(found, rule, estimate_camera_path(found))
 
     def finish(self) -> list[Track]:
         found = self.tracks()

@@ -1,0 +1,204 @@
+"""Split one colour blob into fruit at different depths: cut it along the depth steps where one fruit hides another.
+
+Where a fruit hangs in front of another, both are fruit-coloured and the colour mask holds them as one blob,
+but the depth jumps at the front fruit's outline. Cutting the blob along those jumps separates the fruit; a
+single fruit's steep rim makes cuts too, but they only fray its outline and never enclose a part of it.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+D435_FOCAL_PX = 383.0  # the depth imager's focal length at 640x480
+D435_BASELINE_MM = 50.0
+D435_SUBPIXEL_PX = 0.08  # rms disparity noise
+MIN_COMPACTNESS = 0.3  # half a fruit is 0.5; a stalk strip ten times as long as wide 0.13
+MIN_OCCLUDING_FRACTION = 0.3  # of a shared border that must be an occluding step for two parts to stay apart
+
+
+def stereo_sigma_mm(z_mm: np.ndarray, focal_px: float, baseline_mm: float, subpixel_px: float) -> np.ndarray:
+    """Depth noise of an active stereo camera: sigma_z = z^2 * subpixel / (f * B)."""
+    return z_mm * z_mm * (subpixel_px / (focal_px * baseline_mm))
+
+
+def _nearest_filled(depth_mm: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """`depth_mm` where `source` is set, elsewhere the value of the nearest `source` pixel."""
+    # With DIST_LABEL_PIXEL every zero pixel of the input gets its own label, in raster order.
+    _, labels = cv2.distanceTransformWithLabels(
+        (~source).view(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    return depth_mm[source][labels - 1]
+
+
+def _depth_steps(z: np.ndarray, mask: np.ndarray, threshold: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per axis (rows, then columns), the 4-neighbour pairs (i, i+1) inside the mask whose depths differ by more
+    than the threshold: (where pixel i is the farther, where pixel i+1 is)."""
+    out = []
+    for axis in (0, 1):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        za, zb = z[tuple(a)], z[tuple(b)]
+        limit = np.maximum(threshold[tuple(a)], threshold[tuple(b)])
+        step = mask[tuple(a)] & mask[tuple(b)] & (np.abs(za - zb) > limit)
+        out.append((step & (za > zb), step & (zb > za)))
+    return out
+
+
+def _cut(steps: list[tuple[np.ndarray, np.ndarray]], shape: tuple[int, int]) -> np.ndarray:
+    """The farther pixel of every step.
+
+    Marking the farther side of each step leaves no 4-neighbour pair across it unmarked, so the parts, taken
+    4-connected, cannot leak through a diagonal step of the cut line.
+    """
+    cut = np.zeros(shape, bool)
+    for axis, (a_far, b_far) in enumerate(steps):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        cut[tuple(a)] |= a_far
+        cut[tuple(b)] |= b_far
+    return cut
+
+
+def _shifted(labels: np.ndarray, axis: int, k: int) -> np.ndarray:
+    """labels[i + k] along `axis` at every i (0 past the border)."""
+    out = np.zeros_like(labels)
+    n = labels.shape[axis]
+    if abs(k) >= n:
+        return out
+    src = [slice(None), slice(None)]
+    dst = [slice(None), slice(None)]
+    src[axis], dst[axis] = (slice(k, None), slice(None, n - k)) if k > 0 else (slice(None, n + k), slice(-k, None))
+    out[tuple(dst)] = labels[tuple(src)]
+    return out
+
+
+def _occlusion_steps(steps: list[tuple[np.ndarray, np.ndarray]], labels: np.ndarray, n: int) -> np.ndarray:
+    """counts[i, j]: steps from a pixel of part i straight onto part j behind it (across a cut line 1-2 pixels
+    wide). A stalk lying across one fruit has the fruit behind it on both sides, but its two sides never step
+    onto each other."""
+    counts = np.zeros((n + 1, n + 1), np.int64)
+    for axis, (a_far, b_far) in enumerate(steps):
+        lo = [slice(None), slice(None)]
+        lo[axis] = slice(None, -1)
+        lo = tuple(lo)
+        for far, near_shift, beyond in ((b_far, 0, (2, 3)), (a_far, 1, (-1, -2))):
+            near = _shifted(labels, axis, near_shift)[lo]
+            behind = np.where(_shifted(labels, axis, beyond[0]) > 0, _shifted(labels, axis, beyond[0]),
+                              _shifted(labels, axis, beyond[1]))[lo]
+            hit = far & (near > 0) & (behind > 0) & (near != behind)
+            np.add.at(counts, (near[hit], behind[hit]), 1)
+    return counts
+
+
+def _borders(owner: np.ndarray, near_enough: np.ndarray, n: int) -> np.ndarray:
+    """counts[i, j]: 4-neighbour pixel pairs owned by parts i and j, both near a part, i.e. their shared border."""
+    counts = np.zeros((n + 1, n + 1), np.int64)
+    for axis in (0, 1):
+        a = [slice(None), slice(None)]
+        b = [slice(None), slice(None)]
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        oa, ob = owner[tuple(a)], owner[tuple(b)]
+        hit = (oa != ob) & (oa > 0) & (ob > 0) & near_enough[tuple(a)] & near_enough[tuple(b)]
+        np.add.at(counts, (oa[hit], ob[hit]), 1)
+    return counts + counts.T
+
+
+def _compactness(part: np.ndarray) -> float:
+    """Area / area of the smallest enclosing circle: about 1 for a fruit seen whole, 0.5 for half a fruit, small
+    for a stalk."""
+    points = cv2.findNonZero(part.view(np.uint8))
+    _, radius = cv2.minEnclosingCircle(points)
+    return float(part.sum()) / (np.pi * max(radius, 0.5) ** 2)
+
+
+def _nearest_owner(parts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every pixel's nearest labelled pixel's label, and the distance to it."""
+    kept = parts > 0
+    dist, nearest = cv2.distanceTransformWithLabels(
+        (~kept).view(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    return parts[kept][nearest - 1], dist
+
+
+def split_at_depth_edges(
+    mask: np.ndarray,
+    depth_mm: np.ndarray,
+    min_area_px: float,
+    min_jump_mm: float = 15.0,
+    noise_sigmas: float = 6.0,
+    focal_px: float = D435_FOCAL_PX,
+    baseline_mm: float = D435_BASELINE_MM,
+    subpixel_px: float = D435_SUBPIXEL_PX,
+    min_compactness: float = MIN_COMPACTNESS,
+    min_occluding_fraction: float = MIN_OCCLUDING_FRACTION,
+) -> list[np.ndarray]:
+    """Split a blob's mask along depth discontinuities; every mask pixel ends in exactly one part.
+
+    `mask` (bool) and `depth_mm` (float, 0 or NaN where there is no depth) have the same shape, e.g. one
+    component's box. Neighbours differ by a step when their depths (invalid ones take the nearest valid
+    depth in the mask, so a hole is never a cut by itself) differ by more than max(min_jump_mm,
+    noise_sigmas * sigma_z(z)), sigma_z the stereo noise at focal length `focal_px` (depth imager pixels),
+    baseline and rms subpixel disparity noise. The 4-connected parts of the mask less the steps' pixels with
+    at least `min_area_px` pixels and as thick as a small fruit are candidates. Two neighbouring candidates
+    join unless one steps straight onto the other (an occluding outline) along at least
+    `min_occluding_fraction` of their shared border: the two sides of a stalk across one fruit join, even on
+    a steep rim where they differ in depth. Candidates less compact than `min_compactness` (area over the
+    smallest enclosing circle's; a stalk strip) are not fruit. The rest of the mask (cut lines, crumbs, stalks)
+    goes to the nearest kept part. Returns [mask] when fewer than two parts are kept.
+    """
+    if mask.sum() < 2 * min_area_px:
+        return [mask]
+    valid = mask & np.isfinite(depth_mm) & (depth_mm > 0)
+    if not valid.any():
+        return [mask]
+    z = _nearest_filled(depth_mm, valid) if not valid.all() else depth_mm
+    threshold = np.maximum(min_jump_mm, noise_sigmas * stereo_sigma_mm(z, focal_px, baseline_mm, subpixel_px))
+    steps = _depth_steps(z, mask, threshold)
+    if not any(s.any() for pair in steps for s in pair):
+        return [mask]
+    inside = (mask & ~_cut(steps, mask.shape)).view(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(inside, connectivity=4, ltype=cv2.CV_32S)
+    big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= min_area_px) + 1
+    if len(big) < 2:
+        return [mask]
+    # A fruit's part is big and thick; a stalk in front of a fruit is cut out as a thin strip, which is not.
+    min_thickness = 0.5 * np.sqrt(min_area_px / np.pi)
+    thickness = cv2.distanceTransform(inside, cv2.DIST_L2, 3)
+    peak = np.zeros(n, np.float32)
+    np.maximum.at(peak, labels[inside > 0], thickness[inside > 0])
+    lut = np.zeros(n, np.int32)
+    cores = [k for k in big if peak[k] >= min_thickness and _compactness(labels == k) >= min_compactness]
+    if len(cores) < 2:
+        return [mask]
+    lut[cores] = np.arange(1, len(cores) + 1)
+    parts = _join_across_stalks(lut[labels], len(cores), steps, reach_px=2 * min_thickness,
+                                min_fraction=min_occluding_fraction)
+    n_parts = int(parts.max())
+    if n_parts < 2:
+        return [mask]
+    owner, _ = _nearest_owner(parts)
+    owner = np.where(mask, owner, 0)
+    return [owner == k for k in range(1, n_parts + 1)]
+
+
+def _join_across_stalks(parts: np.ndarray, n: int, steps: list[tuple[np.ndarray, np.ndarray]], reach_px: float,
+                        min_fraction: float) -> np.ndarray:
+    """Relabel `parts` (1..n) so that neighbours with no occluding step along most of their border share a label.
+
+    Neighbours are parts whose nearest-part regions touch within `reach_px` of both.
+    """
+    if n < 2:
+        return parts
+    owner, dist = _nearest_owner(parts)
+    border = _borders(owner, dist <= reach_px, n)
+    occluding = _occlusion_steps(steps, parts, n)
+    occluding = occluding + occluding.T
+    group = np.arange(n + 1)
+    for i, j in zip(*np.nonzero(np.triu(border))):
+        if occluding[i, j] < min_fraction * border[i, j]:
+            group[group == group[j]] = group[i]
+    _, compact = np.unique(group[1:], return_inverse=True)
+    return np.concatenate([[0], compact + 1]).astype(np.int32)[parts]
