@@ -229,7 +229,11 @@ def test_two_synth_row_surveys_export_the_true_class_counts(tmp_path, monkeypatc
         assert len(set(matched)) == len(matched)  # no fruit counted twice
         true_widths += [width[t] for t, f in zip(matched, fruits) if f["sized"] == "1"]
         runs.append(tmp_path / f"run{seed}")
-    result = CliRunner().invoke(app, ["export", *map(str, runs), "--out", str(tmp_path / "row.csv")])
+    reference = tmp_path / "truth.csv"  # the sized fruit's true widths, as a caliper sample would give them
+    reference.write_text("class_name,width_mm\n" + "".join(f"tomato,{w}\n" for w in true_widths))
+    result = CliRunner().invoke(
+        app, ["export", *map(str, runs), "--out", str(tmp_path / "row.csv"), "--reference", str(reference)]
+    )
     assert result.exit_code == 0, result.output
     data = json.loads((tmp_path / "row.json").read_text())
     counted = data["total"]["counted"]["tomato"]
@@ -241,6 +245,7 @@ def test_two_synth_row_surveys_export_the_true_class_counts(tmp_path, monkeypatc
     for c, truth_count in zip(classes, true_counts):
         row = rows[c["name"]]
         assert abs(row["expected_count"] - truth_count) <= 2 * row["expected_count_sd"] + 1e-9, c["name"]
+        assert row["reference_count"] == truth_count
     assert sum(true_counts) == len(true_widths) == 8 and true_counts[[c["name"] for c in classes].index("57-67")] == 5
     image = cv2.imread(str(tmp_path / "row.png"))
     assert image is not None and image.shape == (450, 600, 3)
@@ -259,3 +264,29 @@ def test_the_mass_axis_grades_by_mass_g_with_a_propagated_sigma(tmp_path):
     massless = write_run(tmp_path / "b", [{"width": 60.0, "mass": None}])
     with pytest.raises(ConfigError, match="no mass_g"):
         build_report(read_runs([massless]), trays, 40.0)
+
+
+def test_a_reference_sample_is_counted_per_class_beside_the_survey(tmp_path):
+    from fieldsize.export.reference import read_reference
+
+    run = write_run(tmp_path / "run", [{"width": w} for w in WIDTHS])
+    truth = tmp_path / "truth.csv"  # a synth truth file: each fruit once per frame
+    truth.write_text("frame,fruit_id,width_mm,height_mm\n0,1,50.0,45\n1,1,50.0,45\n0,2,62.5,55\n0,3,71.0,60\n")
+    reference = read_reference(truth, ["tomato"])
+    assert [f.width_mm for f in reference] == [50.0, 62.5, 71.0] and {f.class_name for f in reference} == {"tomato"}
+    loaded = read_runs([run])
+    report = build_report(loaded, bands_scheme([55, 65], "width"), 2.0, reference, str(truth))
+    assert [row_of(report, name).reference_count for name in ("<55", "55-65", ">=65")] == [1, 1, 1]
+    assert row_of(report, ALL).reference_count == 3
+    paths = write_outputs(report, tmp_path / "out.csv")
+    assert [r["reference_count"] for r in read_csv(paths[0])] == ["3", "1", "1", "1"]
+    assert json.loads(paths[1].read_text())["inputs"]["reference"] == str(truth)
+
+    two_classes = tmp_path / "two.csv"
+    two_classes.write_text("width_mm\n60\n")
+    with pytest.raises(ConfigError, match="give each reference fruit a class_name"):
+        read_reference(two_classes, ["apple", "tomato"])
+    no_sizes = tmp_path / "none.csv"
+    no_sizes.write_text("fruit_id,colour\n1,red\n")
+    with pytest.raises(SourceError, match="no height_mm, width_mm, mass_g column"):
+        read_reference(no_sizes, ["tomato"])

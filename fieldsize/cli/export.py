@@ -10,6 +10,7 @@ import typer
 from fieldsize.cli.edge import console, handle_errors
 from fieldsize.errors import ConfigError
 from fieldsize.export import build_report, choose_scheme, read_runs, write_outputs
+from fieldsize.export.reference import read_reference
 
 
 def parse_bands(text: str | None) -> list[float] | None:
@@ -31,10 +32,19 @@ def export_command(
     error_mm: Annotated[float, typer.Option("--error-mm", min=0.0, help="Accepted error of the mean for the sample size, mm.")] = 2.0,
     error_g: Annotated[float, typer.Option("--error-g", min=0.0, help="The same for the mass axis, g.")] = 40.0,
     plot: Annotated[Path | None, typer.Option("--plot", help="Where the PNG histogram goes (default FILE.png).")] = None,
+    reference: Annotated[
+        Path | None,
+        typer.Option("--reference", help="CSV of fruit measured another way (height_mm, width_mm, mass_g per row), "
+                     "counted per class beside the survey's."),
+    ] = None,
 ) -> None:
     """Counts, shares, mean, SD, percentiles, mass, CI and sample size per fruit class and size class."""
     loaded = read_runs(runs)
     chosen = choose_scheme(loaded, scheme, parse_bands(bands), axis)
-    report = build_report(loaded, chosen, error_g if chosen.axis == "mass" else error_mm)
+    sample = None
+    if reference is not None:
+        sample = read_reference(reference, sorted({f.class_name for run in loaded for f in run.fruits}))
+    report = build_report(loaded, chosen, error_g if chosen.axis == "mass" else error_mm, sample,
+                          str(reference) if reference else None)
     for path in write_outputs(report, out, plot):
         console.print(f"wrote {path}")

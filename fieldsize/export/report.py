@@ -30,12 +30,14 @@ class ClassRow:
     expected: float  # sum of the fruit's probabilities of being in the class
     expected_sd: float
     summary: Summary
+    reference_count: int | None = None  # fruit of the reference sample in the class
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "class_name": self.class_name, "size_class": self.size_class, "lower": self.lower,
             "upper": self.upper if math.isfinite(self.upper) else None, "count": self.count, "share": self.share,
-            "expected_count": self.expected, "expected_count_sd": self.expected_sd, **self.summary.to_dict(),
+            "expected_count": self.expected, "expected_count_sd": self.expected_sd,
+            "reference_count": self.reference_count, **self.summary.to_dict(),
         }
 
 
@@ -58,6 +60,7 @@ class Report:
     runs: list[Run]
     total: Table
     per_run: dict[str, Table] = field(default_factory=dict)
+    reference: str | None = None  # the reference sample's file
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -70,13 +73,16 @@ class Report:
                     for c in self.scheme.classes
                 ],
                 "error": self.error,
+                "reference": self.reference,
             },
             "total": self.total.to_dict(),
             "per_run": {name: table.to_dict() for name, table in self.per_run.items()},
         }
 
 
-def tabulate(fruits: list[FruitRecord], scheme: Scheme, error: float) -> Table:
+def tabulate(
+    fruits: list[FruitRecord], scheme: Scheme, error: float, reference: list[FruitRecord] | None = None
+) -> Table:
     rows: list[ClassRow] = []
     counted: dict[str, int] = {}
     not_sized: dict[str, int] = {}
@@ -90,7 +96,9 @@ def tabulate(fruits: list[FruitRecord], scheme: Scheme, error: float) -> Table:
         probs = membership(v, s, scheme)
         hard = hard_classes(v, scheme)
         n = int(ok.sum())
-        rows.append(ClassRow(class_name, ALL, 0.0, math.inf, n, 1.0 if n else math.nan, float(n), 0.0, summarize(v, m, error)))
+        reference_counts = _reference_counts(reference, class_name, scheme)
+        rows.append(ClassRow(class_name, ALL, 0.0, math.inf, n, 1.0 if n else math.nan, float(n), 0.0,
+                             summarize(v, m, error), None if reference_counts is None else int(reference_counts.sum())))
         for k, size_class in enumerate(scheme.classes):
             inside = hard == k
             p = probs[:, k]
@@ -99,14 +107,27 @@ def tabulate(fruits: list[FruitRecord], scheme: Scheme, error: float) -> Table:
                     class_name, size_class.name, size_class.lower, size_class.upper, int(inside.sum()),
                     float(inside.sum() / n) if n else math.nan, float(p.sum()), float(math.sqrt((p * (1 - p)).sum())),
                     summarize(v[inside], m[inside], error),
+                    None if reference_counts is None else int(reference_counts[k]),
                 )
             )
     return Table(rows, counted, not_sized)
 
 
-def build_report(runs: list[Run], scheme: Scheme, error: float) -> Report:
+def _reference_counts(reference: list[FruitRecord] | None, class_name: str, scheme: Scheme) -> np.ndarray | None:
+    if reference is None:
+        return None
+    values, _ = graded_values([f for f in reference if f.class_name == class_name], scheme)
+    values = values[np.isfinite(values)]
+    return np.bincount(hard_classes(values, scheme), minlength=len(scheme.classes))
+
+
+def build_report(
+    runs: list[Run], scheme: Scheme, error: float, reference: list[FruitRecord] | None = None,
+    reference_name: str | None = None,
+) -> Report:
+    """The report of `runs`; a `reference` sample is counted per class beside the total (not per run)."""
     fruits = [f for run in runs for f in run.fruits]
     if scheme.axis == "mass" and not any(math.isfinite(f.mass_g) for f in fruits):
         raise ConfigError("the runs have no mass_g: grading by mass needs a profile with a mass model")
     per_run = {run.name: tabulate(run.fruits, scheme, error) for run in runs}
-    return Report(scheme, error, runs, tabulate(fruits, scheme, error), per_run)
+    return Report(scheme, error, runs, tabulate(fruits, scheme, error, reference), per_run, reference_name)

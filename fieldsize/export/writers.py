@@ -1,5 +1,5 @@
 """Writing an export: FILE.csv (one row per fruit class x size class), FILE.json (everything) and a PNG
-histogram (bars: expected counts, error bars: their SD, dots: hard counts)."""
+histogram (bars: expected counts, error bars: their SD, dots: hard counts, diamonds: a reference sample)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from fieldsize.export.stats import PERCENTILES
 
 CSV_COLUMNS = (
     "class_name", "size_class", "axis", "unit", "lower", "upper", "count", "share", "expected_count",
-    "expected_count_sd", "mean", "sd", "ci95_low", "ci95_high", *(f"p{p}" for p in PERCENTILES), "sample_size",
+    "expected_count_sd", "reference_count", "mean", "sd", "ci95_low", "ci95_high", *(f"p{p}" for p in PERCENTILES), "sample_size",
     "total_mass_g", "not_sized",
 )
 SUFFIXES = (".csv", ".json")
@@ -75,6 +75,9 @@ def write_png(report: Report, path: Path) -> None:
         ax.bar(x, [r.expected for r in rows], yerr=[r.expected_sd for r in rows], capsize=4, color="#d9534f",
                alpha=0.8, label="expected count \u00b1 SD")
         ax.plot(x, [r.count for r in rows], "ko", label="measured count")
+        if report.reference is not None:
+            ax.plot(x, [r.reference_count for r in rows], "D", color="#1f5fa8", mfc="none", markersize=9, mew=1.8,
+                    label=f"reference ({Path(report.reference).name})")
         ax.set_xticks(x, labels, rotation=45 if len(labels) > 5 else 0, ha="right" if len(labels) > 5 else "center")
         sized = report.total.counted[class_name] - report.total.not_sized[class_name]
         ax.set_title(f"{class_name}: {sized} sized, {report.total.not_sized[class_name]} not sized", fontsize=10)
