@@ -130,6 +130,26 @@ def test_fruit_in_front_of_a_nearby_object_is_not_called_occluded():
     np.testing.assert_array_equal(whole.xyxy, dets.xyxy)
 
 
+def test_a_colour_patch_on_a_fruit_is_a_partial_view_and_the_whole_fruit_is_not():
+    # A breaker fruit whose colour gate passes only a blush patch: its surface runs on past the patch.
+    fruit = (0.0, 0.0, 600.0, 35.0, 35.0)
+    frame, dets = frame_and_detections([fruit], noise_mm=0.5, seed=3)
+    whole = complete_silhouettes(frame, dets)
+    assert not whole.partial[0] and whole.continuing_fraction[0] < 0.05
+    u, v = np.meshgrid(np.arange(INTR.width), np.arange(INTR.height))
+    patch = dets.mask[0] & ((u - INTR.cx) ** 2 + (v - INTR.cy + 5) ** 2 < 18.0**2)
+    ys, xs = np.nonzero(patch)
+    blush = Detections(np.array([[xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]], float), np.ones(1), np.zeros(1),
+                       ["fruit"], mask=patch[None])
+    seen = complete_silhouettes(frame, blush)
+    assert seen.partial[0] and seen.continuing_fraction[0] > 0.5
+    samples, m = measure(frame, blush, "spheroid-cap", "surface-corrected", depth_offset_mm=0.0)
+    assert samples.flags[0] & Flag.PARTIAL and (m.flags[0] & Flag.PARTIAL) == 0  # the sampler flags it, once
+    from fieldsize.fusion import NOT_FOR_SIZE
+
+    assert NOT_FOR_SIZE & Flag.PARTIAL
+
+
 def test_silhouette_angles_match_a_sphere():
     sphere = (0.0, 0.0, 500.0, 40.0, 40.0)
     _, dets = frame_and_detections([sphere])

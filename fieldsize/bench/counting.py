@@ -8,6 +8,7 @@ detector's HSV ranges (so the detector can see it at all), at least `MIN_VISIBLE
 
 from __future__ import annotations
 
+import csv
 import os
 import platform
 import tempfile
@@ -23,6 +24,7 @@ from fieldsize import profile as profiles
 from fieldsize.bench.accuracy import synth_recording
 from fieldsize.evaluate import match, read_truth
 from fieldsize.sinks import read_detections_csv
+from fieldsize.pipeline import SurveyStats
 from fieldsize.survey import survey
 
 MIN_VISIBLE, MIN_FRAMES, MIN_IOU = 0.5, 3, 0.3
@@ -67,39 +69,39 @@ def seeable_stages(profile_name: str) -> set[str]:
     return out
 
 
-def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
-    recording = synth_recording("row", seed, frames)
-    truth = read_truth(recording.with_suffix(".truth.csv"))
-    stages = seeable_stages(profile_name)
-    seen: Counter = Counter()
-    all_fruit = set()
-    for cols in truth.values():
-        for fid, ripe, vis in zip(cols["fruit_id"], cols["ripeness"], cols["visible_fraction"]):
-            all_fruit.add(int(fid))
-            if ripe in stages and vis >= MIN_VISIBLE:
-                seen[int(fid)] += 1
-    detectable = {fid for fid, n in seen.items() if n >= MIN_FRAMES}
-    with tempfile.TemporaryDirectory(prefix="fieldsize-count-") as tmp:
-        stats, outputs = survey(str(recording), profile_name, Path(tmp), rerun=False)
-        if outputs.fruits_csv is None:
-            raise ValueError(f"profile {profile_name} has no tracker: nothing to count")
-        detections = read_detections_csv(outputs.detections_csv)
-        import csv
+@dataclass
+class SurveyedRow:
+    """A synth row surveyed with a profile, its fused fruit tied to the truth fruit they are."""
 
-        with open(outputs.fruits_csv, newline="") as f:
-            fruits = list(csv.DictReader(f))
+    truth: dict[int, dict[str, np.ndarray]]
+    fruits: list[dict[str, str]]  # fruits.csv rows
+    owners: list[int | None]  # per fruit: the truth fruit most of its detections matched (None: no truth fruit)
+    true_size: dict[int, tuple[float, float]]  # truth fruit -> (height, width) mm
+    detection_errors: list[float]  # height and width of every sized detection on a truth fruit, estimate - truth
+    stats: SurveyStats
+
+
+def survey_row(recording: Path, profile_name: str, out_dir: Path) -> SurveyedRow:
+    truth = read_truth(recording.with_suffix(".truth.csv"))
+    stats, outputs = survey(str(recording), profile_name, out_dir, rerun=False)
+    if outputs.fruits_csv is None:
+        raise ValueError(f"profile {profile_name} has no tracker: nothing to count")
+    detections = read_detections_csv(outputs.detections_csv)
+    with open(outputs.fruits_csv, newline="") as f:
+        fruits = list(csv.DictReader(f))
     by_frame = defaultdict(list)
     for r in detections:
         by_frame[r["frame"]].append(r)
     votes: dict[int, Counter] = defaultdict(Counter)
     true_size: dict[int, tuple[float, float]] = {}
+    for cols in truth.values():
+        for fid, h, w in zip(cols["fruit_id"], cols["height_mm"], cols["width_mm"]):
+            true_size[int(fid)] = (float(h), float(w))
     detection_errors = []
     for frame, rows in by_frame.items():
         cols = truth.get(frame)
         if cols is None:
             continue
-        for fid, h, w in zip(cols["fruit_id"], cols["height_mm"], cols["width_mm"]):
-            true_size[int(fid)] = (float(h), float(w))
         boxes = np.array([[r["x1"], r["y1"], r["x2"], r["y2"]] for r in rows], float)
         for p, t in match(boxes, cols["xyxy"], MIN_IOU):
             if rows[p]["track_id"] >= 0:
@@ -112,6 +114,23 @@ def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
         ids = [int(i) for i in f.get("track_ids", "").split("|") if i] or [int(f["fruit_id"])]
         v = sum((votes.get(i, Counter()) for i in ids), Counter())
         owners.append(v.most_common(1)[0][0] if v else None)
+    return SurveyedRow(truth, fruits, owners, true_size, detection_errors, stats)
+
+
+def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
+    recording = synth_recording("row", seed, frames)
+    with tempfile.TemporaryDirectory(prefix="fieldsize-count-") as tmp:
+        row = survey_row(recording, profile_name, Path(tmp))
+    truth, fruits, owners, true_size, stats = row.truth, row.fruits, row.owners, row.true_size, row.stats
+    stages = seeable_stages(profile_name)
+    seen: Counter = Counter()
+    all_fruit = set()
+    for cols in truth.values():
+        for fid, ripe, vis in zip(cols["fruit_id"], cols["ripeness"], cols["visible_fraction"]):
+            all_fruit.add(int(fid))
+            if ripe in stages and vis >= MIN_VISIBLE:
+                seen[int(fid)] += 1
+    detectable = {fid for fid, n in seen.items() if n >= MIN_FRAMES}
     per_truth = Counter(o for o in owners if o in detectable)
     fused_errors, covered = [], []
     for f, owner in zip(fruits, owners):
@@ -126,7 +145,7 @@ def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
         sized=sum(f["sized"] == "1" for f in fruits), found=len(per_truth),
         duplicates=sum(n - 1 for n in per_truth.values()), unmatched=sum(o is None for o in owners),
         track_ms=stats.ms_per_frame().get("track", float("nan")),
-        detection_size_rmse=_rms(detection_errors), fused_size_rmse=_rms(fused_errors),
+        detection_size_rmse=_rms(row.detection_errors), fused_size_rmse=_rms(fused_errors),
         sized_on_truth=len(fused_errors) // 2, ci95_coverage=float(np.mean(covered)) if covered else float("nan"),
     )
 

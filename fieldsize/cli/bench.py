@@ -102,3 +102,24 @@ def counting(
         results.append(count_row(seed, frames, profile))
     report = markdown(results, frames, profile, _command_line())
     _emit(report, write)
+
+
+@app.command("export")
+@handle_errors
+def export(
+    seeds: Annotated[list[int] | None, typer.Option("--seed", help="Row seeds, one run each (default 1, 2).")] = None,
+    frames: Annotated[int, typer.Option("--frames", "-n", min=10, help="Frames per row recording.")] = 300,
+    profile: Annotated[str, typer.Option("--profile", "-p", help="Profile with a tracker.")] = DEFAULT_PROFILE,
+    out: Annotated[Path, typer.Option("--out", help="The export (FILE.csv; .json and .png beside it).")] = Path(
+        "fieldsize-bench-export/export.csv"),
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """The size classes `fieldsize export` gives for synthetic rows against the true sizes of the same fruit."""
+    import tempfile
+
+    from fieldsize.bench.export_check import check_export, markdown
+
+    chosen = seeds or [1, 2]
+    with tempfile.TemporaryDirectory(prefix="fieldsize-export-") as tmp:
+        check = check_export(chosen, frames, profile, Path(tmp), out)
+    _emit(markdown(check, chosen, frames, profile, _command_line()), write)

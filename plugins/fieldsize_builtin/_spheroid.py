@@ -81,8 +81,8 @@ def lateral_frame(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ex, ey
 
 
-MIN_COMPLETABLE = 0.5
-CONTINUES_MM = 6.0  # a step smaller than this from the outline outwards is the same surface running on
+CONTINUES_MM = 6.0  # per step outwards: less than this is the same surface running on
+MAX_CONTINUING = 0.25
 
 
 @dataclass(frozen=True)
@@ -92,25 +92,26 @@ class CompletedSilhouettes:
     xyxy: np.ndarray  # (N, 4)
     occluded: np.ndarray  # (N,) bool: part of the outline was hidden (nearer object or image border)
     completed: np.ndarray  # (N,) bool: the hidden part was filled in from an ellipse through the rest
-    true_edge_fraction: np.ndarray  # (N,) share of the outline where the fruit really ends (NaN: not known)
+    continuing_fraction: np.ndarray  # (N,) share of the outline where the surface runs on past it
 
     @property
     def partial(self) -> np.ndarray:
-        """Too little of the outline seen to stand for the whole fruit: not completed, or completed from an
-        ellipse through less than MIN_COMPLETABLE of it."""
-        return self.occluded & (~self.completed | ~(self.true_edge_fraction >= MIN_COMPLETABLE))
+        """The mask stands for only part of the fruit: hidden and not completed, or a patch of a surface
+        that runs on past MAX_CONTINUING of its outline."""
+        return (self.occluded & ~self.completed) | (self.continuing_fraction > MAX_CONTINUING)
 
 
-def _outline_is_true_edge(
+def _outline_edges(
     depth: np.ndarray, mm_per_unit: float, contour: np.ndarray, centroid: np.ndarray, fruit_mm: float,
     tol_mm: float, step_px: float,
-) -> np.ndarray:
-    """For each outline point: is it where the fruit really ends (not where something hides it)?
+) -> tuple[np.ndarray, np.ndarray]:
+    """For each outline point: is it where the fruit really ends (not where something hides it), and
+    does the surface just run on there?
 
     Just outside a true edge lies something farther away, or no depth at all (the stereo shadow); just
     outside a hidden edge lies something nearer (a leaf, another fruit) or the image border. Where the
-    surface just runs on at the depth of the outline (a blush patch the colour gate took for the whole
-    fruit, a fruit touching it at the same distance) the outline is not the fruit's edge either.
+    surface runs on at the depth of the outline, the outline may not be the fruit's edge at all: the
+    colour gate took a blush patch for the whole fruit.
     """
     h, w = depth.shape
     p = contour.astype(np.float64)
@@ -122,16 +123,16 @@ def _outline_is_true_edge(
         q = np.rint(points).astype(np.intp)
         return depth[np.clip(q[:, 1], 0, h - 1), np.clip(q[:, 0], 0, w - 1)] * mm_per_unit
 
-    edge = depth_at(p - step_px * normal)  # just inside, past the mixed pixels
+    inside = depth_at(p - step_px * normal)
     nearer = np.zeros(len(p), bool)
-    continues = (edge > 0)
-    # Look a few pixels out, past the mixed pixels at the edge itself.
+    continues = inside > 0
+    # Look a few pixels out, past the mixed pixels at the edge itself; a surface that runs on does so all
+    # the way (a stereo camera's fattened edge carries the fruit's depth only a pixel or two outwards).
     for k in (1.0, 2.0, 3.0):
         beyond = depth_at(p + k * step_px * normal)
         nearer |= (beyond > 0) & (beyond < fruit_mm - tol_mm)
-        if k == 1.0:  # the surface right outside; farther out a fruit curves away
-            continues &= (beyond > 0) & (np.abs(beyond - edge) < CONTINUES_MM)
-    return ~(on_border | nearer | continues)
+        continues &= (beyond > 0) & (np.abs(beyond - inside) < k * CONTINUES_MM)
+    return ~(on_border | nearer), continues & ~nearer & ~on_border
 
 
 def complete_silhouettes(
@@ -154,9 +155,9 @@ def complete_silhouettes(
     n = len(detections)
     occluded = np.zeros(n, bool)
     completed = np.zeros(n, bool)
-    true_fraction = np.full(n, np.nan)
+    continuing = np.zeros(n)
     if detections.mask is None:
-        return CompletedSilhouettes(xyxy, occluded, completed, true_fraction)
+        return CompletedSilhouettes(xyxy, occluded, completed, continuing)
     for i in range(n):
         rows, cols = detections.box_slices(i, depth.shape)
         mask = detections.mask[i][rows, cols]
@@ -174,8 +175,8 @@ def complete_silhouettes(
         # anything nearer than that just outside the outline is in front of the fruit.
         tol_mm = max(5.0, 0.3 * radius_mm)
         centroid = contour.mean(axis=0)
-        true_edge = _outline_is_true_edge(depth, mm_per_unit, contour, centroid, fruit_mm, tol_mm, step_px)
-        true_fraction[i] = true_edge.mean()
+        true_edge, continues = _outline_edges(depth, mm_per_unit, contour, centroid, fruit_mm, tol_mm, step_px)
+        continuing[i] = continues.mean()
         if true_edge.mean() >= min_true_fraction:
             continue
         occluded[i] = True
@@ -198,4 +199,4 @@ def complete_silhouettes(
             continue  # an ellipse through a short arc: not trustworthy
         xyxy[i] = grown
         completed[i] = True
-    return CompletedSilhouettes(xyxy, occluded, completed, true_fraction)
+    return CompletedSilhouettes(xyxy, occluded, completed, continuing)
