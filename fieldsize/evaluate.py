@@ -137,3 +137,35 @@ def read_truth(path: str | Path) -> dict[int, dict[str, np.ndarray]]:
         cols["xyxy"] = np.stack([cols["x1"], cols["y1"], cols["x2"], cols["y2"]], axis=1)
         out[frame] = cols
     return out
+
+
+def track_votes(
+    truth: dict[int, dict[str, np.ndarray]], detections: list[dict], min_iou: float = 0.3
+) -> dict[int, dict[int, int]]:
+    """For each track id of `detections` (detections.csv rows), how many of its boxes matched each truth
+    fruit (one-to-one per frame, IoU >= min_iou)."""
+    from collections import Counter, defaultdict
+
+    by_frame: dict[int, list[dict]] = defaultdict(list)
+    for row in detections:
+        by_frame[row["frame"]].append(row)
+    votes: dict[int, Counter] = defaultdict(Counter)
+    for frame, rows in by_frame.items():
+        cols = truth.get(frame)
+        if cols is None:
+            continue
+        boxes = np.array([[r["x1"], r["y1"], r["x2"], r["y2"]] for r in rows], float)
+        for p, t in match(boxes, cols["xyxy"], min_iou):
+            if rows[p]["track_id"] >= 0:
+                votes[int(rows[p]["track_id"])][int(cols["fruit_id"][t])] += 1
+    return dict(votes)
+
+
+def fruit_owner(track_ids: list[int], votes: dict[int, dict[int, int]]) -> int | None:
+    """The truth fruit most boxes of a fused fruit's tracks matched, or None."""
+    from collections import Counter
+
+    total: Counter = Counter()
+    for i in track_ids:
+        total.update(votes.get(i, {}))
+    return total.most_common(1)[0][0] if total else None

@@ -3,13 +3,13 @@
 Weights: a sighting counts by its depth fill (`depth_valid_fraction`) over the relative variance of its
 depth noise (stereo: sigma_z = z^2 * subpixel / (f * B), so a size's sigma is size * sigma_z / z).
 Sightings cut by the image edge, failing the shape test, seen only in part (an outline too hidden to
-complete) or without usable depth do not size a fruit;
-occluded ones count `occluded_weight` as much. The mean is a Huber M-estimate (robust to the odd bad
-sighting). Its 95% interval combines, in quadrature, the t-interval of the weighted mean (spread between
-sightings, their effective number shrunk for the correlation of consecutive frames), the depth-noise
-model's sigma of that mean, and a floor for the error no number of sightings removes
-(`systematic_fraction` of the size). A fruit with fewer than
-`min_sightings` usable sightings is counted but not sized.
+complete, a colour patch of a larger surface) or without usable depth do not size a fruit; occluded ones
+count `occluded_weight` as much. The mean is a Huber M-estimate (robust to the odd bad sighting). Its 95%
+interval combines, in quadrature, the t-interval of the weighted mean (spread between sightings, their
+effective number shrunk for the correlation of consecutive frames), the depth-noise model's sigma of
+that mean, and a floor for the error no number of sightings removes (`systematic_fraction` of the size).
+A fruit with fewer than `min_sightings` usable sightings, or seen only in part in most of the sightings
+that could size it, is counted but not sized.
 
 Positions: `center_mm` is in the colour camera frame of each sighting (with a moving camera, where the
 fruit was at about the middle of its sightings); `row_center_mm` is in the survey's row frame, the
@@ -66,7 +66,7 @@ class Fruit:
     height_ci95_mm: float  # half-width of the 95% interval
     width_ci95_mm: float
     mass_g: float
-    flags: tuple[str, ...]  # of: occluded, edge_cut, few_sightings
+    flags: tuple[str, ...]  # of: occluded, edge_cut, partial, few_sightings
     track_ids: tuple[int, ...] = ()  # every track id its detections carry (fruit_id first)
     row_center_mm: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # in the row frame
 
@@ -154,7 +154,10 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
     flags = np.array([x.flags for x in s], dtype=np.int64)
     centers = np.array([x.center_mm for x in s])
     used = weights > 0
-    sized = int(used.sum()) >= options.min_sightings
+    # When most of the views that could size the fruit see only part of it, the rest most likely do too.
+    could_size = (flags & int(NOT_FOR_SIZE & ~Flag.PARTIAL)) == 0
+    partial = could_size.any() and np.mean((flags[could_size] & int(Flag.PARTIAL)) != 0) >= 0.5
+    sized = int(used.sum()) >= options.min_sightings and not partial
     position_weights = weights if used.any() else np.isfinite(centers).all(axis=1).astype(float)
     center = tuple(huber_mean(centers[:, k], position_weights) for k in range(3))
     in_row = (path or CameraPath.still()).to_row(np.array([x.frame for x in s]), centers)
@@ -179,7 +182,9 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
         fruit_flags.append("occluded")
     if np.all((flags & int(Flag.EDGE_CUT)) != 0):
         fruit_flags.append("edge_cut")
-    if not sized:
+    if partial:
+        fruit_flags.append("partial")
+    elif not sized:
         fruit_flags.append("few_sightings")
     votes = Counter(x.class_name for x in s)
     return Fruit(

@@ -208,3 +208,16 @@ def test_web_refuses_a_port_in_use(run_dir: Path) -> None:
         result = runner.invoke(app, ["review", str(run_dir), "--web", "--port", str(port), "--seconds", "1"])
     assert result.exit_code == 1
     assert f"port {port} on 127.0.0.1 is in use" in result.output and "serving" not in result.output
+
+
+def test_a_survey_that_found_no_fruit_logs_an_empty_fruit_table(tmp_path: Path, monkeypatch) -> None:
+    from fieldsize.sinks import RerunSink
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    with RerunSink(tmp_path / "none.rrd") as sink:
+        sink.log_fruits([])
+    fruits = read_rrd_summary(tmp_path / "none.rrd")["fruits"]
+    assert fruits is not None and fruits["fruit_id"] == [] and fruits["sized"] == []
+    with RerunSink(tmp_path / "untracked.rrd"):
+        pass
+    assert read_rrd_summary(tmp_path / "untracked.rrd")["fruits"] is None  # no tracker: no table at all

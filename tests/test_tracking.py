@@ -334,24 +334,17 @@ def test_counting_benchmark_accounts_for_every_fused_fruit():
 def test_fruit_lie_in_the_row_frame_as_far_apart_as_they_really_hang(tracked_row):
     # Distances are the same in every frame: the row-frame distance of two fruit should equal their true
     # distance in any frame that saw both, though the camera moved between their sightings.
-    from fieldsize.evaluate import match, read_truth
+    from fieldsize.evaluate import fruit_owner, read_truth, track_votes
     from fieldsize.sinks import read_detections_csv
 
     recording, _, outputs = tracked_row
     truth = read_truth(recording.with_name("row.truth.csv"))
-    rows = read_detections_csv(outputs.detections_csv)
-    votes: dict[int, Counter] = {}
-    for f, t in truth.items():
-        frame_rows = [r for r in rows if r["frame"] == f]
-        if frame_rows:
-            pred = np.array([[r["x1"], r["y1"], r["x2"], r["y2"]] for r in frame_rows])
-            for p, q in match(pred, t["xyxy"], 0.3):
-                votes.setdefault(frame_rows[p]["track_id"], Counter())[int(t["fruit_id"][q])] += 1
+    votes = track_votes(truth, read_detections_csv(outputs.detections_csv))
     placed = {}
     for fruit in read_csv(outputs.fruits_csv):
-        if fruit["sized"] == "1":
-            placed[votes[int(fruit["fruit_id"])].most_common(1)[0][0]] = np.array(
-                [float(fruit[f"row_{a}_mm"]) for a in "xyz"])
+        owner = fruit_owner([int(i) for i in fruit["track_ids"].split("|")], votes)
+        if fruit["sized"] == "1" and owner is not None:
+            placed[owner] = np.array([float(fruit[f"row_{a}_mm"]) for a in "xyz"])
     errors = []
     for t in truth.values():
         where = {int(fid): np.array([t["x_mm"][i], t["y_mm"][i], t["z_mm"][i]]) for i, fid in enumerate(t["fruit_id"])}
@@ -361,3 +354,12 @@ def test_fruit_lie_in_the_row_frame_as_far_apart_as_they_really_hang(tracked_row
                 errors.append(np.linalg.norm(placed[a] - placed[b]) - np.linalg.norm(where[a] - where[b]))
     assert len(errors) > 20
     assert np.sqrt(np.mean(np.square(errors))) < 8.0 and np.max(np.abs(errors)) < 25.0
+
+
+def test_a_fruit_seen_mostly_in_part_is_counted_but_not_sized():
+    # A breaker fruit whose colour patch the detector takes for the fruit: most views flag it partial.
+    views = [sighting(k, height=50.0, width=20.0, flags=Flag.PARTIAL if k % 3 else 0) for k in range(12)]
+    fruit = fuse(Track(4, views), FusionOptions(min_sightings=3))
+    assert not fruit.sized and math.isnan(fruit.width_mm) and fruit.flags == ("partial",)
+    mostly_whole = [sighting(k, flags=Flag.PARTIAL if k % 3 == 0 else 0) for k in range(12)]
+    assert fuse(Track(5, mostly_whole), FusionOptions(min_sightings=3)).sized

@@ -22,7 +22,7 @@ import numpy as np
 
 from fieldsize import profile as profiles
 from fieldsize.bench.accuracy import synth_recording
-from fieldsize.evaluate import match, read_truth
+from fieldsize.evaluate import fruit_owner, match, read_truth, track_votes
 from fieldsize.sinks import read_detections_csv
 from fieldsize.pipeline import SurveyStats
 from fieldsize.survey import survey
@@ -89,31 +89,26 @@ def survey_row(recording: Path, profile_name: str, out_dir: Path) -> SurveyedRow
     detections = read_detections_csv(outputs.detections_csv)
     with open(outputs.fruits_csv, newline="") as f:
         fruits = list(csv.DictReader(f))
-    by_frame = defaultdict(list)
-    for r in detections:
-        by_frame[r["frame"]].append(r)
-    votes: dict[int, Counter] = defaultdict(Counter)
     true_size: dict[int, tuple[float, float]] = {}
     for cols in truth.values():
         for fid, h, w in zip(cols["fruit_id"], cols["height_mm"], cols["width_mm"]):
             true_size[int(fid)] = (float(h), float(w))
     detection_errors = []
+    by_frame = defaultdict(list)
+    for r in detections:
+        by_frame[r["frame"]].append(r)
     for frame, rows in by_frame.items():
         cols = truth.get(frame)
         if cols is None:
             continue
         boxes = np.array([[r["x1"], r["y1"], r["x2"], r["y2"]] for r in rows], float)
         for p, t in match(boxes, cols["xyxy"], MIN_IOU):
-            if rows[p]["track_id"] >= 0:
-                votes[int(rows[p]["track_id"])][int(cols["fruit_id"][t])] += 1
             h, w = rows[p]["height_mm"], rows[p]["width_mm"]
             if np.isfinite([h, w]).all():
                 detection_errors += [h - cols["height_mm"][t], w - cols["width_mm"][t]]
-    owners = []
-    for f in fruits:
-        ids = [int(i) for i in f.get("track_ids", "").split("|") if i] or [int(f["fruit_id"])]
-        v = sum((votes.get(i, Counter()) for i in ids), Counter())
-        owners.append(v.most_common(1)[0][0] if v else None)
+    votes = track_votes(truth, detections, MIN_IOU)
+    owners = [fruit_owner([int(i) for i in f.get("track_ids", "").split("|") if i] or [int(f["fruit_id"])], votes)
+              for f in fruits]
     return SurveyedRow(truth, fruits, owners, true_size, detection_errors, stats)
 
 

@@ -273,6 +273,7 @@ class RerunSink:
         rec.log(
             FUSED_FRUITS,
             rr.AnyValues(
+                fruit_count=pa.array([len(fruits)], pa.int64()),  # present even when no fruit was found
                 fruit_id=pa.array([f.fruit_id for f in fruits], pa.int64()),
                 class_name=pa.array([f.class_name for f in fruits], pa.string()),
                 sightings=pa.array([f.sightings for f in fruits], pa.int64()),

@@ -159,7 +159,7 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
 
 def _fruits(static: dict[str, Any]) -> dict[str, list[Any]] | None:
     if static.get(_column(FUSED_FRUITS, "fruit_id")) is None:
-        return None
+        return {name: [] for name in FRUIT_FIELDS} if static.get(_column(FUSED_FRUITS, "fruit_count")) else None
     return {name: list(static.get(_column(FUSED_FRUITS, name)) or []) for name in FRUIT_FIELDS}
 
 

@@ -82,7 +82,8 @@ def lateral_frame(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 CONTINUES_MM = 6.0  # per step outwards: less than this is the same surface running on
-MAX_CONTINUING = 0.25
+MAX_CONTINUING = 0.3
+CONTINUES_STEPS = 2  # steps of step_px: past a stereo camera's fattened edge (a pixel or two)
 
 
 @dataclass(frozen=True)
@@ -126,12 +127,13 @@ def _outline_edges(
     inside = depth_at(p - step_px * normal)
     nearer = np.zeros(len(p), bool)
     continues = inside > 0
-    # Look a few pixels out, past the mixed pixels at the edge itself; a surface that runs on does so all
-    # the way (a stereo camera's fattened edge carries the fruit's depth only a pixel or two outwards).
+    # Look a few pixels out, past the mixed pixels at the edge itself. A surface that runs on does so for
+    # CONTINUES_STEPS steps; a stereo camera's fattened edge carries the fruit's depth a pixel or two only.
     for k in (1.0, 2.0, 3.0):
         beyond = depth_at(p + k * step_px * normal)
         nearer |= (beyond > 0) & (beyond < fruit_mm - tol_mm)
-        continues &= (beyond > 0) & (np.abs(beyond - inside) < k * CONTINUES_MM)
+        if k <= CONTINUES_STEPS:
+            continues &= (beyond > 0) & (np.abs(beyond - inside) < k * CONTINUES_MM)
     return ~(on_border | nearer), continues & ~nearer & ~on_border
 
 
