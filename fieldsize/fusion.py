@@ -41,7 +41,11 @@ MAX_RHO = 0.8  # beyond this the lag-1 estimate from one short track says more a
 class FusionOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     min_sightings: int = Field(3, ge=1, description="Usable sightings a fruit needs to be sized.")
-    occluded_weight: float = Field(0.3, ge=0, le=1, description="Weight of an occluded sighting relative to a clear one.")
+    occluded_weight: float = Field(
+        0.3, ge=0, le=1,
+        description="Weight of an occluded sighting relative to a clear one; times the square of the share of "
+        "its outline seen, where the sampler reports it.",
+    )
     baseline_mm: float = Field(50.0, gt=0, description="Stereo baseline of the depth camera (D435: 50 mm).")
     subpixel: float = Field(0.08, gt=0, description="Disparity noise of the depth camera, pixels.")
     systematic_fraction: float = Field(
@@ -144,7 +148,12 @@ def quality_weights(sightings: list[Sighting], options: FusionOptions) -> np.nda
     sizes = np.array([[s.height_mm, s.width_mm] for s in sightings])
     usable = ((flags & int(NOT_FOR_SIZE)) == 0) & np.isfinite(sizes).all(axis=1) & np.isfinite(rel) & (rel > 0)
     weights = np.where(usable, fill / np.where(usable, rel, 1.0) ** 2, 0.0)
-    weights = np.where(flags & int(Flag.OCCLUDED), weights * options.occluded_weight, weights)
+    # An occluded view counts by how much of its outline it saw, where the sampler measured that: of a
+    # fruit going behind a leaf, the views that saw most of it size it.
+    visible = np.array([s.outline_visible for s in sightings], float)
+    occluded_factor = np.where(np.isfinite(visible), options.occluded_weight * np.clip(visible, 0, 1) ** 2,
+                               options.occluded_weight)
+    weights = np.where(flags & int(Flag.OCCLUDED), weights * occluded_factor, weights)
     return weights / weights.max() if weights.max() > 0 else weights
 
 

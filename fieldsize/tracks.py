@@ -31,6 +31,8 @@ class Sighting:
     depth_valid_fraction: float
     flags: int  # fieldsize.types.Flag bits of the detection, its depth sample and its measurement
     focal_px: float  # depth camera focal length, for the depth noise model
+    xyxy: tuple[float, float, float, float] = (np.nan, np.nan, np.nan, np.nan)  # the detection's box
+    outline_visible: float = np.nan  # share of the outline where the fruit really ends (NaN: not known)
 
 
 @dataclass
@@ -54,6 +56,7 @@ def sightings(result: FrameResult) -> list[Sighting]:
     focal = (frame.depth_intrinsics or frame.intrinsics).fx
     flags = result.flags
     mass = meas.mass_g if meas.mass_g is not None else np.full(len(result), np.nan)
+    visible = samples.outline_visible if samples.outline_visible is not None else np.full(len(result), np.nan)
     return [
         Sighting(
             frame=frame.index,
@@ -66,6 +69,8 @@ def sightings(result: FrameResult) -> list[Sighting]:
             depth_valid_fraction=float(samples.valid_fraction[i]),
             flags=int(flags[i]),
             focal_px=float(focal),
+            xyxy=tuple(float(v) for v in det.xyxy[i]),  # type: ignore[arg-type]
+            outline_visible=float(visible[i]),
         )
         for i in range(len(result))
     ]
@@ -81,6 +86,8 @@ class MergeRule:
     size_tolerance: float  # largest relative difference of their sizes
     window: int  # sightings at each end that give the position and the size
     max_gap_cut: int = 10  # max_gap for a fragment with no reliable centre (cut by the edge in every frame)
+    concurrent_gate: float = 0.5  # pieces seen together: largest distance, as a fraction of the fruit's size
+    min_concurrent: int = 3  # fewest frames both pieces were seen in; fewest trusted centres that place a piece
 
 
 def _reliable(sightings: list[Sighting]) -> list[Sighting]:
@@ -106,10 +113,14 @@ def fragment_distance(a: Track, b: Track, rule: MergeRule, path: CameraPath) -> 
     overlapping too long, of other size, or farther apart than the gate (or than half the fruit: two
     fruit cannot be closer than that)."""
     gap = b.first_frame - a.last_frame
-    if not -rule.max_overlap <= gap <= rule.max_gap or b.last_frame <= a.last_frame:
+    if gap < -rule.max_overlap:
+        return concurrent_distance(a, b, rule, path)
+    if gap > rule.max_gap or b.last_frame <= a.last_frame:
         return np.inf
-    end = _end_state(_reliable(a.sightings)[-rule.window :], path)
-    start = _end_state(_reliable(b.sightings)[: rule.window], path)
+    # one or two trusted centres are too little to place a fruit by (a sliver before the fruit enters)
+    ends, starts = _reliable(a.sightings)[-rule.window :], _reliable(b.sightings)[: rule.window]
+    end = _end_state(ends, path) if len(ends) >= rule.min_concurrent else None
+    start = _end_state(starts, path) if len(starts) >= rule.min_concurrent else None
     if end is not None and start is not None:
         (ca, sa), (cb, sb) = end, start
         if not abs(sa - sb) <= rule.size_tolerance * max(sa, sb):
@@ -129,6 +140,34 @@ def fragment_distance(a: Track, b: Track, rule: MergeRule, path: CameraPath) -> 
         gate = rule.gate_mm + 0.5 * size
     distance = float(np.linalg.norm(ca - cb))
     return distance if distance <= gate else np.inf
+
+
+def _boxes_touch(a: Sighting, b: Sighting) -> bool:
+    ax1, ay1, ax2, ay2 = a.xyxy
+    bx1, by1, bx2, by2 = b.xyxy
+    tolerance = 0.1 * max(ax2 - ax1, ay2 - ay1, bx2 - bx1, by2 - by1)
+    return max(ax1, bx1) - min(ax2, bx2) <= tolerance and max(ay1, by1) - min(ay2, by2) <= tolerance
+
+
+def concurrent_distance(a: Track, b: Track, rule: MergeRule, path: CameraPath) -> float:
+    """How far apart two tracks seen in the same frames place their fruit in the row frame (mm); inf
+    unless they are pieces of one fruit: the detector split it in two for a while, or found two colour
+    patches of one fruit. In at least `min_concurrent` frames both were seen, their boxes touch in most
+    of them, and their positions lie within `concurrent_gate` of the fruit's size (the centres of two
+    fruit are at least a size apart; those of two pieces of one fruit about half of it)."""
+    by_frame = {s.frame: s for s in _located(a.sightings)}
+    pairs = [(by_frame[s.frame], s) for s in _located(b.sightings) if s.frame in by_frame]
+    if len(pairs) < rule.min_concurrent or np.mean([_boxes_touch(x, y) for x, y in pairs]) < 0.8:
+        return np.inf
+    frames = np.array([x.frame for x, _ in pairs])
+    ca = path.to_row(frames, np.array([x.center_mm for x, _ in pairs]))
+    cb = path.to_row(frames, np.array([y.center_mm for _, y in pairs]))
+    distance = float(np.median(np.linalg.norm(ca - cb, axis=1)))
+    sizes = [max(s.height_mm, s.width_mm) for s in _reliable(a.sightings) + _reliable(b.sightings)
+             if np.isfinite([s.height_mm, s.width_mm]).all()]
+    if not sizes:
+        return np.inf
+    return distance if distance <= rule.concurrent_gate * float(np.median(sizes)) else np.inf
 
 
 def _join(a: Track, b: Track) -> Track:

@@ -282,7 +282,8 @@ class DepthSamples(_Record):
     A sampler that fits a shape model may also give the fruit's centre (`center_mm`, (N, 3), colour
     camera frame) and radius (`radius_mm`); NaN rows where it could not. `silhouette_xyxy` is the
     whole fruit's box (pixel-edge coordinates) when the sampler completed an outline partly hidden
-    by something nearer, so that a sizer need not do that again.
+    by something nearer, so that a sizer need not do that again. `outline_visible` is the share of the
+    mask's outline where the fruit really ends (1: nothing hides it), for weighing views of one fruit.
     """
 
     depth_mm: np.ndarray
@@ -293,9 +294,11 @@ class DepthSamples(_Record):
     center_mm: np.ndarray | None = None
     radius_mm: np.ndarray | None = None
     silhouette_xyxy: np.ndarray | None = None
+    outline_visible: np.ndarray | None = None
 
     _row_fields: ClassVar[tuple[str, ...]] = (
-        "depth_mm", "valid_fraction", "pixel", "flags", "region", "center_mm", "radius_mm", "silhouette_xyxy"
+        "depth_mm", "valid_fraction", "pixel", "flags", "region", "center_mm", "radius_mm", "silhouette_xyxy",
+        "outline_visible",
     )
 
     def __post_init__(self) -> None:
@@ -325,6 +328,10 @@ class DepthSamples(_Record):
             boxes = np.asarray(self.silhouette_xyxy, dtype=np.float64)
             _check("depth_samples.silhouette_xyxy", boxes, (n, 4))
             object.__setattr__(self, "silhouette_xyxy", boxes)
+        if self.outline_visible is not None:
+            visible = np.asarray(self.outline_visible, dtype=np.float64).reshape(-1)
+            _check("depth_samples.outline_visible", visible, (None,), n)
+            object.__setattr__(self, "outline_visible", visible)
 
     @classmethod
     def empty(cls) -> DepthSamples:

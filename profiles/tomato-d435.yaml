@@ -12,6 +12,7 @@ detector:
     close_px: 7
     min_area_px: 150
     split_touching: true    # touching fruit become one detection each
+    split_depth_edges: true # a fruit hiding part of another: cut the blob at the depth step
 sampler:
   name: spheroid-cap
   options:

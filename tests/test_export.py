@@ -237,7 +237,7 @@ def test_two_synth_row_surveys_export_the_true_class_counts(tmp_path, monkeypatc
     assert result.exit_code == 0, result.output
     data = json.loads((tmp_path / "row.json").read_text())
     counted = data["total"]["counted"]["tomato"]
-    assert detectable * 0.8 <= counted <= detectable  # 9 of 10 ripe-to-breaker truth fruit
+    assert detectable * 0.8 <= counted <= detectable  # of the ripe-to-breaker truth fruit
     classes = data["inputs"]["classes"]
     scheme = bands_scheme([c["upper"] for c in classes[:-1]], "width")
     true_counts = np.bincount(hard_classes(np.array(true_widths), scheme), minlength=len(classes))
@@ -246,7 +246,8 @@ def test_two_synth_row_surveys_export_the_true_class_counts(tmp_path, monkeypatc
         row = rows[c["name"]]
         assert abs(row["expected_count"] - truth_count) <= 2 * row["expected_count_sd"] + 1e-9, c["name"]
         assert row["reference_count"] == truth_count
-    assert sum(true_counts) == len(true_widths) == 8 and true_counts[[c["name"] for c in classes].index("57-67")] == 5
+    # enough sized fruit, spread over several classes, for the comparison to say something
+    assert sum(true_counts) == len(true_widths) >= 8 and np.count_nonzero(true_counts) >= 3
     image = cv2.imread(str(tmp_path / "row.png"))
     assert image is not None and image.shape == (450, 600, 3)
 

@@ -363,3 +363,37 @@ def test_a_fruit_seen_mostly_in_part_is_counted_but_not_sized():
     assert not fruit.sized and math.isnan(fruit.width_mm) and fruit.flags == ("partial",)
     mostly_whole = [sighting(k, flags=Flag.PARTIAL if k % 3 == 0 else 0) for k in range(12)]
     assert fuse(Track(5, mostly_whole), FusionOptions(min_sightings=3)).sized
+
+
+def piece(track_id: int, frames: range, x_offset: float, box_shift_px: float, size: float = 60.0) -> Track:
+    # The camera pans 8 mm per frame; 1 mm is 1 px at this distance, boxes 30 px wide.
+    return Track(track_id, [
+        Sighting(f, "tomato", 0.9, (400.0 - 8.0 * f + x_offset, 0.0, 600.0), size, size, math.nan, 1.0, 0, 600.0,
+                 (320.0 + 400.0 - 8.0 * f + box_shift_px, 200.0, 350.0 + 400.0 - 8.0 * f + box_shift_px, 260.0))
+        for f in frames
+    ])
+
+
+def test_two_pieces_of_one_fruit_seen_together_are_one_fruit_and_two_fruit_are_not():
+    # The detector split one fruit in two for 20 frames: the pieces' boxes touch, their centres lie 20 mm
+    # apart (a third of the fruit). Two touching fruit lie a fruit's size apart.
+    whole = piece(0, range(0, 40), 0.0, 0.0)
+    left, right = piece(1, range(10, 30), -10.0, -30.0), piece(2, range(10, 30), 10.0, 0.0)
+    assert len(merged([left, right])) == 1
+    (fruit,) = merged([whole, piece(3, range(10, 30), 10.0, 30.0)])  # a piece beside the tracked fruit
+    assert fruit.merged_ids == (3,)
+    neighbour = piece(4, range(0, 40), 62.0, 30.0)
+    assert len(merged([whole, neighbour])) == 2
+    apart = piece(5, range(10, 30), 10.0, 60.0)  # boxes 30 px apart: not pieces of one fruit
+    assert len(merged([whole, apart])) == 2
+
+
+def test_one_trusted_centre_is_too_little_to_refuse_a_join():
+    # A sliver seen in one frame before the fruit comes in, then cut by the edge: its one trusted centre
+    # and tiny size must not keep it from the track that takes over.
+    cut = int(Flag.EDGE_CUT)
+    sliver = Track(0, [Sighting(0, "tomato", 0.9, (400.0, 0.0, 600.0), 25.0, 12.0, math.nan, 1.0, 0, 600.0)] + [
+        Sighting(f, "tomato", 0.9, (400.0 - 8.0 * f + 15.0, 0.0, 600.0), 50.0, 40.0, math.nan, 1.0, cut, 600.0)
+        for f in range(1, 5)])
+    fruit = moving_track(1, range(5, 40), 400.0)
+    assert len(merged([sliver, fruit])) == 1

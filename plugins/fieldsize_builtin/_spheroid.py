@@ -83,6 +83,7 @@ def lateral_frame(direction: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 CONTINUES_MM = 6.0  # per step outwards: less than this is the same surface running on
 MAX_CONTINUING = 0.3
+MIN_COMPLETABLE = 0.6
 CONTINUES_STEPS = 2  # steps of step_px: past a stereo camera's fattened edge (a pixel or two)
 
 
@@ -94,12 +95,15 @@ class CompletedSilhouettes:
     occluded: np.ndarray  # (N,) bool: part of the outline was hidden (nearer object or image border)
     completed: np.ndarray  # (N,) bool: the hidden part was filled in from an ellipse through the rest
     continuing_fraction: np.ndarray  # (N,) share of the outline where the surface runs on past it
+    visible_fraction: np.ndarray  # (N,) share of the outline where the fruit really ends (1: none hidden)
 
     @property
     def partial(self) -> np.ndarray:
-        """The mask stands for only part of the fruit: hidden and not completed, or a patch of a surface
-        that runs on past MAX_CONTINUING of its outline."""
-        return (self.occluded & ~self.completed) | (self.continuing_fraction > MAX_CONTINUING)
+        """The mask stands for only part of the fruit: hidden and not completed, completed from an ellipse
+        through less than MIN_COMPLETABLE of the outline (a guess), or a patch of a surface that runs on
+        past MAX_CONTINUING of its outline."""
+        guessed = self.occluded & (~self.completed | (self.visible_fraction < MIN_COMPLETABLE))
+        return guessed | (self.continuing_fraction > MAX_CONTINUING)
 
 
 def _outline_edges(
@@ -158,8 +162,9 @@ def complete_silhouettes(
     occluded = np.zeros(n, bool)
     completed = np.zeros(n, bool)
     continuing = np.zeros(n)
+    seen_fraction = np.ones(n)
     if detections.mask is None:
-        return CompletedSilhouettes(xyxy, occluded, completed, continuing)
+        return CompletedSilhouettes(xyxy, occluded, completed, continuing, seen_fraction)
     for i in range(n):
         rows, cols = detections.box_slices(i, depth.shape)
         mask = detections.mask[i][rows, cols]
@@ -178,7 +183,7 @@ def complete_silhouettes(
         tol_mm = max(5.0, 0.3 * radius_mm)
         centroid = contour.mean(axis=0)
         true_edge, continues = _outline_edges(depth, mm_per_unit, contour, centroid, fruit_mm, tol_mm, step_px)
-        continuing[i] = continues.mean()
+        continuing[i], seen_fraction[i] = continues.mean(), true_edge.mean()
         if true_edge.mean() >= min_true_fraction:
             continue
         occluded[i] = True
@@ -201,4 +206,4 @@ def complete_silhouettes(
             continue  # an ellipse through a short arc: not trustworthy
         xyxy[i] = grown
         completed[i] = True
-    return CompletedSilhouettes(xyxy, occluded, completed, continuing)
+    return CompletedSilhouettes(xyxy, occluded, completed, continuing, seen_fraction)

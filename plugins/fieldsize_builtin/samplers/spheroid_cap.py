@@ -147,4 +147,5 @@ class SpheroidCap:
         return DepthSamples(
             depth_mm=depth_mm, valid_fraction=fill, pixel=box_center_pixel(detections), flags=flags,
             region=region_out, center_mm=center, radius_mm=radius, silhouette_xyxy=whole.xyxy,
+            outline_visible=whole.visible_fraction,
         )
