@@ -155,20 +155,23 @@ def markdown(results: list[CountResult], frames: int, profile_name: str, command
         f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, {time.strftime('%Y-%m-%d')}. Synthetic `row` "
         f"recordings of {frames} frames (640x480), profile `{profile_name}`. Detectable: truth fruit whose ripeness "
         f"colours the profile's detector accepts, at least {MIN_VISIBLE:.0%} visible in at least {MIN_FRAMES} "
-        "frames. Found: detectable fruit with a fused fruit of their own; duplicates: extra fused fruit on one "
-        "truth fruit; unmatched: fused fruit on no truth fruit.", "",
-        "| seed | truth fruit | detectable | counted | sized | found | duplicates | unmatched | count error | "
+        "frames. Found: detectable fruit with a fused fruit of their own; missed: detectable fruit without; "
+        "duplicates: extra fused fruit on one truth fruit; unmatched: fused fruit on no truth fruit. The rest of "
+        "the count are fused fruit on truth fruit seen too little to be called detectable (real fruit, partly "
+        "hidden or at the start or end of the row).", "",
+        "| seed | truth fruit | detectable | counted | sized | found | missed | duplicates | unmatched | count error | "
         "size RMSE per detection | size RMSE fused | 95% interval coverage | track ms/frame |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in results:
         lines.append(f"| {r.seed} | {r.truth_fruit} | {r.detectable} | {r.counted} | {r.sized} | {r.found} | "
-                     f"{r.duplicates} | {r.unmatched} | {r.error_pct:+.1f}% | {r.detection_size_rmse:.1f} | "
+                     f"{r.detectable - r.found} | {r.duplicates} | {r.unmatched} | {r.error_pct:+.1f}% | {r.detection_size_rmse:.1f} | "
                      f"{r.fused_size_rmse:.1f} | {r.ci95_coverage:.0%} | {r.track_ms:.2f} |")
     detectable, counted = sum(r.detectable for r in results), sum(r.counted for r in results)
     lines += [
         "", f"All seeds: {counted} counted of {detectable} detectable ({100 * (counted - detectable) / max(detectable, 1):+.1f}%), "
-        f"{sum(r.found for r in results)} found, {sum(r.duplicates for r in results)} duplicates, "
+        f"{sum(r.found for r in results)} found, {sum(r.detectable - r.found for r in results)} missed, "
+        f"{sum(r.duplicates for r in results)} duplicates, "
         f"{sum(r.unmatched for r in results)} on no truth fruit.", "",
         "Sizes (mm, height and width pooled): per detection, every sized detection matched to a truth fruit "
         "(IoU >= 0.3); fused, every sized fruit of fruits.csv on its truth fruit; coverage, the share of "
