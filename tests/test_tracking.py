@@ -397,3 +397,30 @@ def test_one_trusted_centre_is_too_little_to_refuse_a_join():
         for f in range(1, 5)])
     fruit = moving_track(1, range(5, 40), 400.0)
     assert len(merged([sliver, fruit])) == 1
+
+
+def test_fruits_csv_rewrites_are_spaced_out_when_they_grow_slow(tmp_path, monkeypatch):
+    from fieldsize.sinks import fruits_csv
+
+    now = [0.0]
+    monkeypatch.setattr(fruits_csv.time, "perf_counter", lambda: now[0])
+
+    class Tracker:
+        def __init__(self, seconds: float) -> None:
+            self.seconds, self.calls = seconds, 0
+
+        def tracks(self):
+            self.calls += 1
+            now[0] += self.seconds
+            return []
+
+    def run(seconds: float) -> int:
+        tracker = Tracker(seconds)
+        sink = fruits_csv.FruitsSink(tmp_path / f"fruits{seconds}.csv", tracker, FusionOptions(rewrite_every=10))
+        for _ in range(1000):
+            now[0] += 0.01  # 100 frames per second
+            sink.write(None)
+        return tracker.calls
+
+    assert run(0.0) == 100  # every 10 frames
+    assert run(0.5) == 2  # half a second per rewrite: 500 frames apart, a tenth of the time

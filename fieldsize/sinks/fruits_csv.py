@@ -1,7 +1,8 @@
 """DIR/fruits.csv: one row per fruit (a fused track), rewritten atomically during and at the end of a survey.
 
-The file is replaced every `rewrite_every` frames and when the survey ends (a temporary file, fsync,
-os.replace), so an interrupt leaves a complete CSV of the fruit found until the last rewrite.
+The file is replaced every `rewrite_every` frames (further apart on a long survey, so that rewriting
+costs at most a tenth of its time) and when the survey ends (a temporary file, fsync, os.replace), so an
+interrupt leaves a complete CSV of the fruit found until the last rewrite.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import csv
 import io
 import math
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +24,9 @@ COLUMNS = (
     "height_mm", "width_mm", "height_ci95_mm", "width_ci95_mm", "mass_g", "flags",
     "track_ids", "row_x_mm", "row_y_mm", "row_z_mm",
 )
+
+
+MAX_REWRITE_SHARE = 0.1
 
 
 def _number(value: float, decimals: int) -> str:
@@ -62,12 +67,23 @@ class FruitsSink:
         self.options = options
         self.frames = 0
         self.fruits: list[Fruit] | None = None
+        self._next_rewrite = options.rewrite_every
+        self._last_rewrite = (0, time.perf_counter())  # frame count and time when the last rewrite ended
         write_fruits_csv(self.path, [])
 
     def write(self, result: FrameResult) -> None:
         self.frames += 1
-        if self.frames % self.options.rewrite_every == 0:
-            write_fruits_csv(self.path, fuse_all(self.tracker.tracks(), self.options))
+        if self.frames < self._next_rewrite:
+            return
+        started = time.perf_counter()
+        write_fruits_csv(self.path, fuse_all(self.tracker.tracks(), self.options))
+        took = time.perf_counter() - started
+        # A rewrite re-fuses every track so far; on a long survey it grows, so it is spaced out to cost at
+        # most MAX_REWRITE_SHARE of the survey's time.
+        frames, since = self._last_rewrite
+        frames_per_second = (self.frames - frames) / max(started - since, 1e-9)
+        spacing = max(self.options.rewrite_every, int(took / MAX_REWRITE_SHARE * frames_per_second))
+        self._next_rewrite, self._last_rewrite = self.frames + spacing, (self.frames, time.perf_counter())
 
     def finish(self) -> list[Fruit]:
         if self.fruits is None:

@@ -88,6 +88,11 @@ class Iou3dTracker:
         )
         merge_size_tolerance: float = Field(0.25, ge=0, description="Fragments: largest relative difference of their sizes.")
         merge_window: int = Field(10, ge=2, description="Fragments: sightings at each end that give position and size.")
+        merge_concurrent_gate: float = Field(
+            0.5, ge=0, le=1,
+            description="Pieces of one fruit seen in the same frames (the detector split it): largest distance "
+            "of their row-frame positions, as a fraction of the fruit's size; 0 never joins them.",
+        )
 
     def __init__(self, config: Config) -> None:
         self.config = config
@@ -192,7 +197,7 @@ class Iou3dTracker:
             return found
         c = self.config
         rule = MergeRule(c.merge_max_gap, c.merge_max_overlap, c.merge_gate_mm, c.merge_size_tolerance, c.merge_window,
-                         c.merge_max_gap_cut)
+                         c.merge_max_gap_cut, c.merge_concurrent_gate)
         return merge_fragments(found, rule, estimate_camera_path(found))
 
     def finish(self) -> list[Track]:
