@@ -1,5 +1,12 @@
 """Domain errors. The CLI prints them as one line; everything else lets them propagate."""
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from pydantic import ValidationError
+
 
 class FieldsizeError(Exception):
     """Base of every error a user can cause and fix (bad input, bad profile, missing file)."""
@@ -23,3 +30,15 @@ class NoCameraError(SourceError):
 
 class SinkError(FieldsizeError):
     """An output (CSV, Rerun recording, manifest) could not be written."""
+
+
+def format_validation_error(prefix: str, exc: ValidationError) -> str:
+    """A pydantic error as `path.to.field: message; ...`, the path under `prefix` (e.g. `sampler.options`)."""
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in (prefix, *err["loc"]) if p != "")
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown option"
+        parts.append(f"{loc}: {msg}")
+    return "; ".join(parts)

@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from fieldsize import registry
 from fieldsize.calibrate.gate import CalibrationGate
-from fieldsize.errors import ConfigError
+from fieldsize.errors import ConfigError, format_validation_error
 from fieldsize.fusion import FusionOptions
 from fieldsize.mass import MassModel
 
@@ -138,7 +138,7 @@ def parse(text: str, source: str = "<profile>", default_name: str = "profile") -
     try:
         return Profile.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(f"{source}: {registry.format_validation_error('', exc)}") from None
+        raise ConfigError(f"{source}: {format_validation_error('', exc)}") from None
 
 
 def load(name_or_path: str) -> tuple[Profile, Path]:

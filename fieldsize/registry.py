@@ -6,13 +6,14 @@ Built-in plugins are found the same way as third-party ones: through their distr
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from fieldsize.errors import ConfigError, PluginError
+from fieldsize.errors import ConfigError, PluginError, format_validation_error
 from fieldsize.protocols import KINDS
 
 
@@ -37,8 +38,52 @@ def _group(kind: str) -> str:
     return f"fieldsize.{kind}"
 
 
+BUILTIN_DISTRIBUTION = "fieldsize"
+
+
+@dataclass(frozen=True)
+class NameClash:
+    """Two or more distributions register one plugin name; `chosen` is the one that is used."""
+
+    kind: str
+    name: str
+    chosen: str  # "distribution (module:attr)"
+    ignored: tuple[str, ...]
+
+    def __str__(self) -> str:
+        return (f"{self.kind[:-1]} '{self.name}' is registered by more than one package: using {self.chosen}, "
+                f"ignoring {', '.join(self.ignored)}")
+
+
+def _precedence(ep: EntryPoint) -> tuple[int, str, str]:
+    """The built-in distribution first, then others by name: the same choice on every machine, and no
+    third-party package silently replaces a built-in plugin."""
+    dist = _dist(ep)[0]
+    return (0 if dist == BUILTIN_DISTRIBUTION else 1, dist.lower(), ep.value)
+
+
+def _grouped(kind: str) -> dict[str, list[EntryPoint]]:
+    grouped: dict[str, list[EntryPoint]] = {}
+    for ep in entry_points(group=_group(kind)):
+        same = grouped.setdefault(ep.name, [])
+        if not any(_dist(e) == _dist(ep) and e.value == ep.value for e in same):  # one dist seen twice on sys.path
+            same.append(ep)
+    return {name: sorted(eps, key=_precedence) for name, eps in grouped.items()}
+
+
 def _entry_points(kind: str) -> dict[str, EntryPoint]:
-    return {ep.name: ep for ep in entry_points(group=_group(kind))}
+    return {name: eps[0] for name, eps in _grouped(kind).items()}
+
+
+def clashes(kind: str | None = None) -> list[NameClash]:
+    """Plugin names that more than one distribution registers, with the one chosen."""
+    out = []
+    for k in [kind] if kind else list(KINDS):
+        for name, eps in sorted(_grouped(k).items()):
+            if len(eps) > 1:
+                label = [f"{_dist(ep)[0]} ({ep.value})" for ep in eps]
+                out.append(NameClash(k, name, label[0], tuple(label[1:])))
+    return out
 
 
 def names(kind: str) -> list[str]:
@@ -71,6 +116,9 @@ def load_class(kind: str, name: str) -> PluginInfo:
         installed = ", ".join(sorted(eps)) or "none"
         raise PluginError(f"unknown {kind[:-1]} '{name}'; installed {kind}: {installed}")
     ep = eps[name]
+    for clash in clashes(kind):
+        if clash.name == name:
+            logging.getLogger("fieldsize").warning("warning: %s", clash)
     dist, version = _dist(ep)
     try:
         obj = ep.load()
@@ -78,17 +126,6 @@ def load_class(kind: str, name: str) -> PluginInfo:
         raise PluginError(f"{kind[:-1]} plugin '{name}' ({ep.value}) failed to load: {type(exc).__name__}: {exc}") from None
     cls = _check_plugin(kind, name, obj)
     return PluginInfo(kind, name, ep.value, dist, version, cls=cls)
-
-
-def format_validation_error(prefix: str, exc: ValidationError) -> str:
-    parts = []
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in (prefix, *err["loc"]) if p != "")
-        msg = err["msg"]
-        if err["type"] == "extra_forbidden":
-            msg = "unknown option"
-        parts.append(f"{loc}: {msg}")
-    return "; ".join(parts)
 
 
 def load(kind: str, name: str, options: dict[str, Any] | None = None, where: str | None = None) -> Any:

@@ -12,7 +12,7 @@ from fieldsize_builtin.detectors._depth_split import (
 )
 
 from fieldsize import registry
-from fieldsize.evaluate import box_iou
+from fieldsize.geometry import box_iou
 from fieldsize.types import CameraIntrinsics, Frame
 
 F_PX = 615.0  # colour focal length of the synth D435 at 640x480

@@ -13,7 +13,8 @@ from fieldsize.errors import ConfigError
 from fieldsize.geometry import deproject
 from fieldsize.types import CameraIntrinsics, DepthSamples, Detections, Flag, Frame
 from fieldsize_builtin._common import kmeans_1d
-from fieldsize_builtin.detectors.color import ColorDetector, ColorRange
+from fieldsize_builtin._color_ranges import ColorRange
+from fieldsize_builtin.detectors.color import ColorDetector
 from fieldsize_builtin.samplers.bbox_median import BBoxMedian
 from fieldsize_builtin.samplers.center_point import CenterPoint
 from fieldsize_builtin.samplers.kmeans_planar import KMeansPlanar

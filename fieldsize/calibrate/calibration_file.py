@@ -15,8 +15,8 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from fieldsize import registry
-from fieldsize.errors import ConfigError, SinkError
+
+from fieldsize.errors import ConfigError, SinkError, format_validation_error
 
 FORMAT_VERSION = 1
 CheckStatus = Literal["pass", "warn", "fail", "info"]
@@ -86,7 +86,7 @@ def load_calibration(path: str | Path) -> Calibration:
     try:
         calibration = Calibration.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(f"{path}: {registry.format_validation_error('', exc)}") from None
+        raise ConfigError(f"{path}: {format_validation_error('', exc)}") from None
     if calibration.created.tzinfo is None:
         calibration = calibration.model_copy(update={"created": calibration.created.replace(tzinfo=timezone.utc)})
     return calibration

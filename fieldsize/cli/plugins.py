@@ -27,6 +27,8 @@ def list_plugins() -> None:
         status = "ok" if info.ok else f"[red]broken: {info.error}[/]"
         table.add_row(info.kind[:-1], info.name, info.distribution, info.version, status)
     console.print(table)
+    for clash in registry.clashes():
+        console.print(f"[yellow]name clash:[/] {clash}")
 
 
 @app.command("show")

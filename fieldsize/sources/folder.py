@@ -48,7 +48,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from fieldsize.errors import SourceError
 from fieldsize.geometry import register_depth
-from fieldsize.registry import format_validation_error
+from fieldsize.errors import format_validation_error
 from fieldsize.sources.base import Source
 from fieldsize.types import CameraIntrinsics, Extrinsics, Frame
 

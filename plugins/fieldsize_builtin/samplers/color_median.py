@@ -17,7 +17,7 @@ from fieldsize.errors import ConfigError
 from fieldsize.protocols import PluginConfig
 from fieldsize.types import Detections, Frame
 from fieldsize_builtin._common import BoxSampler
-from fieldsize_builtin.detectors.color import ColorRange
+from fieldsize_builtin._color_ranges import ColorRange
 
 
 class ColorFilterConfig(PluginConfig):

@@ -22,7 +22,7 @@ from pydantic import Field
 from scipy.optimize import linear_sum_assignment
 
 from fieldsize.camera_motion import estimate_camera_path
-from fieldsize.evaluate import box_iou
+from fieldsize.geometry import box_iou
 from fieldsize.protocols import PluginConfig
 from fieldsize.tracks import UNRELIABLE_CENTRE, MergeRule, Sighting, Track, merge_fragments, sightings
 from fieldsize.types import FrameResult
