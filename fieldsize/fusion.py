@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 from scipy import stats as scipy_stats
 
-from fieldsize.camera_motion import CameraPath, estimate_camera_path
+from fieldsize.camera_motion import CameraPath
+from fieldsize.fruit_table import Fruit
+from fieldsize.fusion_options import FusionOptions
 from fieldsize.tracks import Sighting, Track
 from fieldsize.types import Flag
 
@@ -36,43 +36,6 @@ NOT_FOR_SIZE = (
 )
 HUBER_K = 1.345
 MAX_RHO = 0.8  # beyond this the lag-1 estimate from one short track says more about its drift than its noise
-
-
-class FusionOptions(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    min_sightings: int = Field(3, ge=1, description="Usable sightings a fruit needs to be sized.")
-    occluded_weight: float = Field(
-        0.3, ge=0, le=1,
-        description="Weight of an occluded sighting relative to a clear one; times the square of the share of "
-        "its outline seen, where the sampler reports it.",
-    )
-    baseline_mm: float = Field(50.0, gt=0, description="Stereo baseline of the depth camera (D435: 50 mm).")
-    subpixel: float = Field(0.08, gt=0, description="Disparity noise of the depth camera, pixels.")
-    systematic_fraction: float = Field(
-        0.03, ge=0, le=1,
-        description="95% half-width of the sizing error that more sightings do not shrink (the fruit's shape, "
-        "the depth calibration), as a fraction of the size; set it from a sample measured by hand.",
-    )
-    rewrite_every: int = Field(30, ge=1, description="Frames between rewrites of fruits.csv during a survey.")
-
-
-@dataclass(frozen=True)
-class Fruit:
-    fruit_id: int
-    class_name: str
-    sightings: int
-    sized: bool
-    first_frame: int
-    last_frame: int
-    center_mm: tuple[float, float, float]
-    height_mm: float  # NaN when not sized
-    width_mm: float
-    height_ci95_mm: float  # half-width of the 95% interval
-    width_ci95_mm: float
-    mass_g: float
-    flags: tuple[str, ...]  # of: occluded, edge_cut, partial, few_sightings
-    track_ids: tuple[int, ...] = ()  # every track id its detections carry (fruit_id first)
-    row_center_mm: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # in the row frame
 
 
 def huber_mean(values: np.ndarray, weights: np.ndarray, iterations: int = 20) -> float:
@@ -171,6 +134,10 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
     center = tuple(huber_mean(centers[:, k], position_weights) for k in range(3))
     in_row = (path or CameraPath.still()).to_row(np.array([x.frame for x in s]), centers)
     row_center = tuple(huber_mean(in_row[:, k], position_weights) for k in range(3))
+    world_center = None
+    if all(x.world_mm is not None for x in s):
+        in_world = np.array([x.world_mm for x in s], float)
+        world_center = tuple(huber_mean(in_world[:, k], position_weights) for k in range(3))
     sizes = {}
     for name in ("height_mm", "width_mm"):
         values = np.array([getattr(x, name) for x in s])
@@ -212,9 +179,10 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
         flags=tuple(fruit_flags),
         track_ids=(track.track_id, *track.merged_ids),
         row_center_mm=row_center,  # type: ignore[arg-type]
+        world_center_mm=world_center,  # type: ignore[arg-type]
     )
 
 
-def fuse_all(tracks: list[Track], options: FusionOptions) -> list[Fruit]:
-    path = estimate_camera_path(tracks)
+def fuse_all(tracks: list[Track], options: FusionOptions, path: CameraPath) -> list[Fruit]:
+    """Every track fused, positioned in the row frame of `path` (the fruit stage's one camera path)."""
     return [fuse(t, options, path) for t in tracks]

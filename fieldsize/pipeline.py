@@ -1,16 +1,23 @@
-"""The one frame loop: source -> detect -> sample -> size -> sinks, with time per stage."""
+"""The one frame loop: source -> detect -> sample -> size (-> mass -> world) -> fruit stage -> sinks,
+with time per stage."""
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field, replace
-from typing import Any
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from fieldsize.types import Flag, FrameResult
+from fieldsize.types import Flag, Frame, FrameResult
+
+if TYPE_CHECKING:
+    from fieldsize.fruit_stage import FruitStage
+    from fieldsize.mass import MassModel
+    from fieldsize.protocols import Detector, Sampler, Sink, Sizer
+    from fieldsize.world import WorldFrame
 
 STAGES = ("decode", "align", "detect", "sample", "size", "track", "log")
 
@@ -85,25 +92,49 @@ class SurveyStats:
         }
 
 
+@dataclass(frozen=True)
+class Measuring:
+    """The per-frame chain: detect, sample depth, size, then the optional mass model and world frame."""
+
+    detector: Detector
+    sampler: Sampler
+    sizer: Sizer
+    mass: MassModel | None = None
+    world: WorldFrame | None = None
+
+    def measure(self, frame: Frame, timings: dict[str, float]) -> FrameResult:
+        t0 = time.perf_counter()
+        detections = self.detector.detect(frame)
+        t1 = time.perf_counter()
+        samples = self.sampler.sample(frame, detections)
+        t2 = time.perf_counter()
+        measurements = self.sizer.size(frame, detections, samples)
+        if self.mass is not None:
+            measurements = self.mass.apply(measurements)
+        if self.world is not None:
+            measurements = self.world.apply(measurements)
+        timings.update(detect=(t1 - t0) * 1e3, sample=(t2 - t1) * 1e3, size=(time.perf_counter() - t2) * 1e3)
+        return FrameResult(frame, detections, samples, measurements, timings)
+
+
 def run(
-    frames: Iterable[Any],
-    detector: Any,
-    sampler: Any,
-    sizer: Any,
-    sinks: list[Any],
-    source_timings: dict[str, float] | None = None,
+    frames: Iterable[Frame],
+    measuring: Measuring,
+    sinks: Sequence[Sink],
+    fruit_stage: FruitStage | None = None,
+    *,
+    source_timings: Mapping[str, float] | None = None,
     on_frame: Callable[[FrameResult, SurveyStats], None] | None = None,
     max_frames: int | None = None,
     stats: SurveyStats | None = None,
-    mass_model: Any = None,
-    tracker: Any = None,
 ) -> SurveyStats:
     """Measure every frame and hand each result to every sink as soon as it is done.
 
     `source_timings` is the source's running total of decode/align time, read after each frame. The
     stats object is updated in place, so a caller that catches an exception still has the counts.
-    `mass_model` (a fieldsize.mass.MassModel) adds each fruit's mass after sizing. `tracker` (a
-    fieldsize.protocols.Tracker) sets each detection's track_id before the sinks see the frame.
+    `fruit_stage` sets each detection's track id, and now and then the fruit table, before the sinks
+    see the frame. The survey's end (the final fruit table, the sinks' `finish`) is not run here:
+    fieldsize.survey_end.
     """
     stats = stats if stats is not None else SurveyStats()
     seen_source = dict(source_timings or {})
@@ -121,26 +152,16 @@ def run(
                 total = source_timings.get(stage, 0.0)
                 stats.stage_ms[stage] += total - seen_source.get(stage, 0.0)
                 seen_source[stage] = total
-        t0 = time.perf_counter()
-        detections = detector.detect(frame)
-        t1 = time.perf_counter()
-        samples = sampler.sample(frame, detections)
-        t2 = time.perf_counter()
-        measurements = sizer.size(frame, detections, samples)
-        if mass_model is not None:
-            measurements = mass_model.apply(measurements)
+        timings: dict[str, float] = {}
+        result = measuring.measure(frame, timings)
         t3 = time.perf_counter()
-        timings = {"detect": (t1 - t0) * 1e3, "sample": (t2 - t1) * 1e3, "size": (t3 - t2) * 1e3}
-        result = FrameResult(frame, detections, samples, measurements, timings)
-        if tracker is not None:
-            track_ids = tracker.update(result)
-            result = replace(result, detections=replace(detections, track_id=track_ids))
+        if fruit_stage is not None:
+            result = fruit_stage.track(result)
         t4 = time.perf_counter()
         timings["track"] = (t4 - t3) * 1e3
         for sink in sinks:
             sink.write(result)
-        t5 = time.perf_counter()
-        timings["log"] = (t5 - t4) * 1e3
+        timings["log"] = (time.perf_counter() - t4) * 1e3
         for stage, ms in timings.items():
             stats.stage_ms[stage] += ms
         stats.add(result)

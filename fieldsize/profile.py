@@ -2,12 +2,11 @@
 
 Validation has two phases: the profile's own shape (this module's models), then each plugin's options
 against that plugin's `Config` (in `build_plugins`), so an error names its path, e.g.
-`detector.options.min_area: Input should be greater than 0`.
+`detector.options.min_area: Input should be greater than 0`. Where profiles are found: profile_files.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any, Literal
 
@@ -16,12 +15,15 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from fieldsize import registry
 from fieldsize.calibrate.gate import CalibrationGate
-from fieldsize.errors import ConfigError, format_validation_error
-from fieldsize.fusion import FusionOptions
+from fieldsize.errors import ConfigError, PluginError, format_validation_error
+from fieldsize.fusion_options import FusionOptions
 from fieldsize.mass import MassModel
-
-PROFILE_PATH_ENV = "FIELDSIZE_PROFILE_PATH"
-DEFAULT_PROFILE = "tomato-d435"
+from fieldsize.profile_files import (  # re-exported: callers look a profile up here
+    DEFAULT_PROFILE as DEFAULT_PROFILE,
+    PROFILE_PATH_ENV as PROFILE_PATH_ENV,
+    available as available,
+    resolve as resolve,
+)
 
 
 class PluginRef(BaseModel):
@@ -91,39 +93,6 @@ class Profile(BaseModel):
     )
 
 
-def search_dirs() -> list[Path]:
-    dirs = [Path(p) for p in os.environ.get(PROFILE_PATH_ENV, "").split(os.pathsep) if p]
-    dirs.append(Path.cwd() / "profiles")
-    dirs.append(Path(__file__).resolve().parent.parent / "profiles")
-    seen: list[Path] = []
-    for d in dirs:
-        if d not in seen:
-            seen.append(d)
-    return seen
-
-
-def available() -> dict[str, Path]:
-    """Profile names found in the search directories (earlier directories win)."""
-    found: dict[str, Path] = {}
-    for d in search_dirs():
-        if d.is_dir():
-            for p in sorted(d.glob("*.yaml")):
-                found.setdefault(p.stem, p)
-    return found
-
-
-def resolve(name_or_path: str) -> Path:
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists() or os.sep in name_or_path:
-        if not p.is_file():
-            raise ConfigError(f"profile file not found: {p}")
-        return p
-    found = available()
-    if name_or_path not in found:
-        raise ConfigError(f"unknown profile '{name_or_path}'; available: {', '.join(sorted(found)) or 'none'}")
-    return found[name_or_path]
-
-
 def parse(text: str, source: str = "<profile>", default_name: str = "profile") -> Profile:
     try:
         data = yaml.safe_load(text)
@@ -163,6 +132,18 @@ def build_tracker(profile: Profile) -> Any:
     if profile.tracker is None:
         return None
     return registry.load("trackers", profile.tracker.name, profile.tracker.options, "tracker.options")
+
+
+def check(name_or_path: str) -> tuple[Profile, Path]:
+    """Both phases of validation without a survey: the profile's shape, then every plugin it names loaded
+    with its options. A plugin's error is prefixed with the profile file, as a shape error is."""
+    prof, path = load(name_or_path)
+    try:
+        build_plugins(prof)
+        build_tracker(prof)
+    except (ConfigError, PluginError) as exc:
+        raise type(exc)(f"{path}: {exc}") from None
+    return prof, path
 
 
 def resolved_options(plugin: Any) -> dict[str, Any]:

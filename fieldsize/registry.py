@@ -6,7 +6,9 @@ Built-in plugins are found the same way as third-party ones: through their distr
 
 from __future__ import annotations
 
+import functools
 import logging
+import sys
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
@@ -63,8 +65,14 @@ def _precedence(ep: EntryPoint) -> tuple[int, str, str]:
 
 
 def _grouped(kind: str) -> dict[str, list[EntryPoint]]:
+    # Reading every distribution's metadata is slow; it only changes with sys.path (tests add fake ones).
+    return _grouped_on_path(_group(kind), tuple(sys.path))
+
+
+@functools.lru_cache(maxsize=32)
+def _grouped_on_path(group: str, path: tuple[str, ...]) -> dict[str, list[EntryPoint]]:
     grouped: dict[str, list[EntryPoint]] = {}
-    for ep in entry_points(group=_group(kind)):
+    for ep in entry_points(group=group):
         same = grouped.setdefault(ep.name, [])
         if not any(_dist(e) == _dist(ep) and e.value == ep.value for e in same):  # one dist seen twice on sys.path
             same.append(ep)
@@ -89,6 +97,12 @@ def clashes(kind: str | None = None) -> list[NameClash]:
 def names(kind: str) -> list[str]:
     """Installed plugin names of a kind, without importing any of them."""
     return sorted(_entry_points(kind))
+
+
+def distributions(kind: str) -> dict[str, str]:
+    """Installed plugin name -> the distribution providing it (the chosen one where names clash), without
+    importing any of them."""
+    return {name: _dist(ep)[0] for name, ep in _entry_points(kind).items()}
 
 
 def _dist(ep: EntryPoint) -> tuple[str, str]:

@@ -1,6 +1,10 @@
 """A survey run: profile + input -> DIR/detections.csv, DIR/recording.rrd, DIR/manifest.json, and with a
 tracker in the profile DIR/fruits.csv.
 
+The stages: the source's frames, the measuring chain (fieldsize.pipeline.Measuring: detector, sampler,
+sizer, mass model, world frame), the fruit stage (tracker, fragment joining, fusion), the sinks (write
+only), and the survey's end (fieldsize.survey_end), which every sink sees however the survey ended.
+
 Everything is written while frames are measured; when anything fails (a truncated recording, a full
 disk, Ctrl-C) the outputs hold every finished frame and the manifest says how the run ended.
 """
@@ -12,15 +16,22 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from fieldsize import profile as profiles
 from fieldsize.calibrate.gate import GateResult, check_gate, corrected_frames
 from fieldsize.errors import FieldsizeError, SinkError, SourceError
-from fieldsize.pipeline import SurveyStats, run
+from fieldsize.fruit_stage import FruitStage
+from fieldsize.pipeline import Measuring, SurveyStats, run
 from fieldsize.sinks import CsvSink, FruitsSink, ManifestWriter, RerunSink
 from fieldsize.sources import open_source
+from fieldsize.survey_end import end_survey
 from fieldsize.types import FrameResult
+from fieldsize.world import WorldFrame
+
+if TYPE_CHECKING:
+    from fieldsize.protocols import Sink
+    from fieldsize.sources.base import Source
 
 
 @dataclass
@@ -55,12 +66,20 @@ def check_measured(stats: SurveyStats, input_spec: str) -> None:
         )
 
 
-def finish_quietly(manifest: ManifestWriter, stats: SurveyStats, status: str) -> None:
-    """Record how the run ended without letting a second failure (a full disk) hide the first."""
+def end_quietly(sinks: list[Sink], stats: SurveyStats, status: str, fruit_stage: FruitStage | None) -> None:
+    """End the survey after a failure without letting a second failure (a full disk) hide the first."""
     try:
-        manifest.finish(stats.to_dict(), status=status)
-    except SinkError:
+        end_survey(sinks, stats, status, fruit_stage)
+    except FieldsizeError:
         pass
+
+
+def failure_status(exc: BaseException) -> str:
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted"
+    if isinstance(exc, FieldsizeError):
+        return f"failed: {exc}"
+    return f"failed: {type(exc).__name__}: {exc}"
 
 
 def survey(
@@ -68,12 +87,12 @@ def survey(
     profile_name: str,
     out_dir: Path,
     on_frame: Callable[[FrameResult, SurveyStats], None] | None = None,
-    on_start: Callable[[Any], None] | None = None,
+    on_start: Callable[[Source], None] | None = None,
     max_frames: int | None = None,
     rerun: bool | None = None,
     on_warning: Callable[[str], None] | None = None,
 ) -> tuple[SurveyStats, SurveyOutputs]:
-    """Run one survey. Raises FieldsizeError (after closing every output) when the run cannot finish."""
+    """Run one survey. Raises FieldsizeError (after ending every output) when the run cannot finish."""
     prof, prof_path = profiles.load(profile_name)
     gate: GateResult | None = check_gate(prof.calibration, prof_path.parent) if prof.calibration else None
     detector, sampler, sizer = profiles.build_plugins(prof)
@@ -92,6 +111,10 @@ def survey(
                 on_warning(warning)
             else:
                 logging.getLogger("fieldsize").warning("warning: %s", warning)
+    mount = calibration.mount if calibration else None
+    world = WorldFrame(mount) if mount is not None else None
+    measuring = Measuring(detector, sampler, sizer, prof.mass, world)
+    fruit_stage = FruitStage(tracker, prof.fusion, world=world is not None) if tracker is not None else None
     stats = SurveyStats()
     with open_source(input_spec) as source:
         if on_start is not None:
@@ -117,38 +140,23 @@ def survey(
             )
             if gate:
                 manifest.update(calibration=gate.manifest_entry())
-            mount = calibration.mount if calibration else None
-            sinks: list[Any] = [stack.enter_context(CsvSink(outputs.detections_csv, mount=mount))]
-            fruits = None
+            sinks: list[Sink] = [stack.enter_context(CsvSink(outputs.detections_csv, world_columns=world is not None))]
             if outputs.fruits_csv is not None:
-                fruits = stack.enter_context(FruitsSink(outputs.fruits_csv, tracker, prof.fusion))
-                sinks.append(fruits)
-            recording = None
+                sinks.append(stack.enter_context(FruitsSink(outputs.fruits_csv, world_columns=world is not None)))
             if outputs.recording is not None:
-                recording = stack.enter_context(
+                sinks.append(stack.enter_context(
                     RerunSink(outputs.recording, jpeg_quality=prof.recording.jpeg_quality, log_depth=prof.recording.depth)
-                )
-                sinks.append(recording)
+                ))
             sinks.append(manifest)
             try:
                 frames = corrected_frames(source, calibration.depth_correction if calibration else None)
-                run(
-                    frames, detector, sampler, sizer, sinks, source.timings_ms, on_frame, max_frames, stats, prof.mass,
-                    tracker,
-                )
+                run(frames, measuring, sinks, fruit_stage, source_timings=source.timings_ms, on_frame=on_frame,
+                    max_frames=max_frames, stats=stats)
                 check_measured(stats, input_spec)
-                if fruits is not None:
-                    found = fruits.finish()
-                    stats.fruits, stats.fruits_sized = len(found), sum(f.sized for f in found)
-                    if recording is not None:
-                        recording.log_fruits(found)
-            except FieldsizeError as exc:
-                finish_quietly(manifest, stats, f"failed: {exc}")
-                if stats.frames == 0 or isinstance(exc, EmptyInputError):
+            except BaseException as exc:
+                end_quietly(sinks, stats, failure_status(exc), fruit_stage)
+                if not isinstance(exc, FieldsizeError) or stats.frames == 0 or isinstance(exc, EmptyInputError):
                     raise
                 raise type(exc)(f"{exc} ({stats.frames} frames measured before it are in {out_dir})") from exc
-            except KeyboardInterrupt:
-                finish_quietly(manifest, stats, "interrupted")
-                raise
-            manifest.finish(stats.to_dict(), status="complete")
+            end_survey(sinks, stats, "complete", fruit_stage)
     return stats, outputs

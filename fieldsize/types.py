@@ -9,9 +9,12 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from fieldsize.fruit_table import FruitTable
 
 
 class Flag(enum.IntFlag):
@@ -347,8 +350,9 @@ class Measurements(_Record):
     width_mm: np.ndarray
     flags: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     mass_g: np.ndarray | None = None  # set by the profile's mass model after sizing
+    world_mm: np.ndarray | None = None  # (N, 3) centre in the world frame, set by the world stage (a mount)
 
-    _row_fields: ClassVar[tuple[str, ...]] = ("center_mm", "height_mm", "width_mm", "flags", "mass_g")
+    _row_fields: ClassVar[tuple[str, ...]] = ("center_mm", "height_mm", "width_mm", "flags", "mass_g", "world_mm")
 
     def __post_init__(self) -> None:
         center = np.asarray(self.center_mm, dtype=np.float64).reshape(-1, 3)
@@ -364,6 +368,10 @@ class Measurements(_Record):
             mass = np.asarray(self.mass_g, dtype=np.float64).reshape(-1)
             _check("measurements.mass_g", mass, (None,), n)
             object.__setattr__(self, "mass_g", mass)
+        if self.world_mm is not None:
+            world = np.asarray(self.world_mm, dtype=np.float64)
+            _check("measurements.world_mm", world, (None, 3), n)
+            object.__setattr__(self, "world_mm", world)
 
     @classmethod
     def empty(cls) -> Measurements:
@@ -372,13 +380,18 @@ class Measurements(_Record):
 
 @dataclass(frozen=True, eq=False)
 class FrameResult:
-    """A frame and everything measured on it; what sinks receive."""
+    """A frame and everything measured on it; what sinks receive.
+
+    `fruits` is set on the frames after which the fruit stage rewrote its fruit table (every
+    `fusion.rewrite_every` frames or so, when the survey tracks fruit).
+    """
 
     frame: Frame
     detections: Detections
     samples: DepthSamples
     measurements: Measurements
     timings_ms: dict[str, float] = field(default_factory=dict)
+    fruits: FruitTable | None = None
 
     def __post_init__(self) -> None:
         n = len(self.detections)

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import pytest
+
+from fieldsize.types import CameraIntrinsics, Detections, Frame
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
@@ -35,3 +40,107 @@ def lab_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
         mp.setenv("HOME", str(folder))
         result = generate("lab", folder / "lab.db3", frames=6, seed=3)
     return result.recording
+
+
+# ---------------------------------------------------------------- factories for synthetic frames
+# Plain functions, not fixtures, so that test modules can build module-level constants with them:
+# `from conftest import make_frame, make_intrinsics`.
+
+
+def make_intrinsics(
+    width: int = 640,
+    height: int = 480,
+    fx: float = 615.0,
+    fy: float | None = None,
+    *,
+    cx: float | None = None,
+    cy: float | None = None,
+    coeffs: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0),
+) -> CameraIntrinsics:
+    """A pinhole camera (a D435's colour camera at 640x480 by default).
+
+    `fy` defaults to `fx`; the principal point to the middle of the image in pixel-centre coordinates,
+    ((width - 1) / 2, (height - 1) / 2), so an image's central pixel(s) lie on the optical axis.
+    """
+    return CameraIntrinsics(
+        width,
+        height,
+        fx,
+        fx if fy is None else fy,
+        (width - 1) / 2 if cx is None else cx,
+        (height - 1) / 2 if cy is None else cy,
+        coeffs,
+    )
+
+
+def make_frame(
+    color: np.ndarray | None = None,
+    depth: np.ndarray | None = None,
+    *,
+    depth_mm: np.ndarray | float | None = None,
+    intrinsics: CameraIntrinsics | None = None,
+    index: int = 0,
+    timestamp_s: float | None = None,
+    depth_scale: float = 0.001,
+) -> Frame:
+    """A Frame of test images, its size that of `intrinsics` (default `make_intrinsics()`).
+
+    `color`: (H, W, 3) uint8 RGB, default black. Depth is either `depth`, raw sensor units (uint16), or
+    `depth_mm`, millimetres (a scalar or an array, broadcast to the image) rounded to the nearest unit of
+    `depth_scale`; neither gives a frame with no depth at all. The timestamp is that of frame `index` of a
+    30 fps recording unless given.
+    """
+    intr = make_intrinsics() if intrinsics is None else intrinsics
+    shape = (intr.height, intr.width)
+    if depth is not None and depth_mm is not None:
+        raise TypeError("make_frame: give depth (raw units) or depth_mm, not both")
+    if depth_mm is not None:
+        mm = np.broadcast_to(np.asarray(depth_mm, float), shape)
+        depth = np.round(mm / (depth_scale * 1000.0)).astype(np.uint16)
+    elif depth is None:
+        depth = np.zeros(shape, np.uint16)
+    color = np.zeros((*shape, 3), np.uint8) if color is None else color
+    timestamp_s = index / 30.0 if timestamp_s is None else timestamp_s
+    return Frame(index, timestamp_s, color, depth, depth_scale, intr)
+
+
+def with_depth(frame: Frame, depth: np.ndarray) -> Frame:
+    """The same frame (colour, camera, index, time) with other raw depth."""
+    return dataclasses.replace(frame, depth=depth)
+
+
+def flat_wall_mm(intrinsics: CameraIntrinsics, distance_mm: float) -> np.ndarray:
+    """Depth (mm, float) of a fronto-parallel wall at `distance_mm` filling the image."""
+    return np.full((intrinsics.height, intrinsics.width), float(distance_mm))
+
+
+def sphere_depth_mm(
+    intrinsics: CameraIntrinsics, center_mm: np.ndarray, radius_mm: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Ray-cast depth (z, mm) of a sphere through every pixel centre (inf where missed), and the pixels that hit it."""
+    v, u = np.mgrid[0 : intrinsics.height, 0 : intrinsics.width]
+    center = np.asarray(center_mm, float)
+    rx, ry = (u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy
+    a = rx**2 + ry**2 + 1.0
+    b = rx * center[0] + ry * center[1] + center[2]
+    disc = b * b - a * (center @ center - radius_mm**2)
+    hit = disc >= 0
+    return np.where(hit, (b - np.sqrt(np.maximum(disc, 0.0))) / a, np.inf), hit
+
+
+def sphere_on_wall_mm(
+    intrinsics: CameraIntrinsics, center_mm: np.ndarray, radius_mm: float, wall_mm: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Depth (mm, float) of a ray-cast sphere in front of a flat wall at `wall_mm`, and the sphere's silhouette."""
+    depth = flat_wall_mm(intrinsics, wall_mm)
+    z, hit = sphere_depth_mm(intrinsics, center_mm, radius_mm)
+    depth[hit] = z[hit]
+    return depth, hit
+
+
+def make_detections(*xyxy: Sequence[float] | np.ndarray, class_name: str = "fruit", mask: np.ndarray | None = None) -> Detections:
+    """One detection per box (x1, y1, x2, y2), all of `class_name` (class id 0) with confidence 1."""
+    n = len(xyxy)
+    return Detections(
+        np.array(xyxy, float), np.ones(n), np.zeros(n, np.int64), np.full(n, class_name, dtype=object), mask=mask
+    )

@@ -146,6 +146,7 @@ def test_too_few_views_is_a_clear_error() -> None:
         check_intrinsics(views, size, None, "rendered", SPEC)
 
 
+@pytest.mark.slow
 def test_intrinsics_cli_from_a_folder_with_expected_yaml(tmp_path: Path) -> None:
     for name, rgb in calibration_views(count=9):
         cv2.imwrite(str(tmp_path / f"{name}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
@@ -304,6 +305,7 @@ def test_synth_board_intrinsics_and_registration_pass(tmp_path: Path) -> None:
     assert report.status == "pass"
 
 
+@pytest.mark.slow
 def test_synth_wrong_focal_and_wrong_extrinsic_fail(tmp_path: Path) -> None:
     _, camera_faults = _synth_board()
     spec, frames = _synth_frames(tmp_path, camera_faults(focal_scale=1.03))
@@ -317,6 +319,7 @@ def test_synth_wrong_focal_and_wrong_extrinsic_fail(tmp_path: Path) -> None:
     assert report.status == "fail"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("error_mm", [(5.0, 0.0, 0.0), (0.0, 5.0, 0.0)])
 def test_synth_registration_error_is_measured_in_mm_whatever_the_distance(tmp_path: Path, error_mm) -> None:
     _, camera_faults = _synth_board()

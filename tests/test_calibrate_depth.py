@@ -228,6 +228,7 @@ def test_mount_fails_when_no_ground_is_below() -> None:
     assert mount is None and report.status == "fail"
 
 
+@pytest.mark.slow
 @needs_ground
 def test_mount_on_a_rendered_ground(tmp_path: Path) -> None:
     pose = synth.MountPose(height_mm=800, pitch_deg=-15, roll_deg=2)  # type: ignore[attr-defined]
@@ -347,16 +348,29 @@ def test_survey_with_the_distance_correction_has_lower_z_error(scale_fault_wall:
         survey(str(faulty_lab), str(refuse), tmp_path / "refused")
 
 
-def test_survey_writes_world_columns_with_a_mount(lab_recording: Path, tmp_path: Path) -> None:
+def test_survey_writes_world_positions_to_every_output_with_a_mount(lab_recording: Path, tmp_path: Path) -> None:
+    from fieldsize.sinks import read_fruits_csv, read_rrd_summary
+
     _, mount = check_mount([_ground_frame(800.0, 0.0, 0.0)], "g")
     save_calibration(Calibration(mount=mount, checks={"mount": "pass"}), tmp_path / "cal.yaml")
     profile = _profile(tmp_path, {"file": "cal.yaml"}, 4.2)
-    _, outputs = survey(str(lab_recording), str(profile), tmp_path / "run", max_frames=1)
+    doc = yaml.safe_load(profile.read_text())
+    doc["recording"]["rerun"] = True
+    doc["tracker"] = {"name": "none"}  # every detection a fruit: fruits.csv row for row with detections.csv
+    profile.write_text(yaml.safe_dump(doc))
+    _, outputs = survey(str(lab_recording), str(profile), tmp_path / "run", max_frames=2)
     rows = read_detections_csv(outputs.detections_csv)
     assert rows and outputs.warnings == []
     for row in rows:
         assert row["world_y_mm"] == pytest.approx(mount.height_mm - row["y_mm"], abs=2.0)
         assert row["world_z_mm"] == pytest.approx(row["z_mm"], abs=2.0)
+    fruits = read_fruits_csv(outputs.fruits_csv)
+    assert len(fruits) == len(rows)
+    for fruit, row in zip(fruits, rows):
+        assert fruit.world_center_mm == pytest.approx([row[f"world_{a}_mm"] for a in "xyz"], abs=0.01)
+    logged = read_rrd_summary(outputs.recording)
+    assert logged["per_detection"]["world_y_mm"] == pytest.approx([r["world_y_mm"] for r in rows], abs=0.01)
+    assert logged["fruits"]["world_y_mm"] == pytest.approx([f.world_center_mm[1] for f in fruits], abs=0.01)
 
 
 def test_cli_depth_quality_and_mount(wall: Path, tmp_path: Path) -> None:

@@ -60,7 +60,7 @@ def test_fused_fruit_have_row_positions_where_they_hang():
     camera = camera_positions(120)
     fruit = {k: np.array([150.0 * k, 40.0 * (-1) ** k, 700.0]) for k in range(8)}
     tracks = [sighted(k, w, range(max(0, 10 * k - 10), min(120, 10 * k + 30)), camera, rng) for k, w in fruit.items()]
-    fruits = fuse_all(tracks, FusionOptions())
+    fruits = fuse_all(tracks, FusionOptions(), estimate_camera_path(tracks))
     origin = camera[min(t.first_frame for t in tracks)]
     for f in fruits:
         assert np.asarray(f.row_center_mm) == pytest.approx(fruit[f.fruit_id] - origin, abs=3.0)

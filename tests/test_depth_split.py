@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import make_frame, make_intrinsics
 from fieldsize_builtin.detectors._depth_split import (
     split_at_depth_edges,
     stereo_sigma_mm,
@@ -13,7 +14,7 @@ from fieldsize_builtin.detectors._depth_split import (
 
 from fieldsize import registry
 from fieldsize.geometry import box_iou
-from fieldsize.types import CameraIntrinsics, Frame
+from fieldsize.types import Frame
 
 F_PX = 615.0  # colour focal length of the synth D435 at 640x480
 SHAPE = (480, 640)
@@ -150,8 +151,8 @@ def _fruit_frame(depth_units: np.ndarray | None = None) -> tuple[Frame, np.ndarr
     color[owner == 1] = (220, 60, 20)
     raw = np.round(depth).astype(np.uint16) if depth_units is None else depth_units
     raw = np.where(owner >= 0, raw, np.uint16(1400)) if depth_units is None else raw
-    intr = CameraIntrinsics(width=SHAPE[1], height=SHAPE[0], fx=F_PX, fy=F_PX, cx=320.0, cy=240.0)
-    return Frame(0, 0.0, color, raw.astype(np.uint16), 0.001, intr), owner
+    intr = make_intrinsics(width=SHAPE[1], height=SHAPE[0], fx=F_PX, cx=320.0, cy=240.0)
+    return make_frame(color, raw.astype(np.uint16), intrinsics=intr), owner
 
 
 @pytest.mark.parametrize("downscale", [1, 2])

@@ -210,6 +210,7 @@ def truth_fruit_of_each_track(recording: Path, run: Path) -> dict[int, int]:
     return {track: counter.most_common(1)[0][0] for track, counter in votes.items()}
 
 
+@pytest.mark.slow
 def test_two_synth_row_surveys_export_the_true_class_counts(tmp_path, monkeypatch):
     from fieldsize.export.stats import hard_classes
     from fieldsize.survey import survey

@@ -1,15 +1,16 @@
 import numpy as np
 import pytest
+from conftest import make_intrinsics
 
 from fieldsize.geometry import deproject, project, register_depth, thin_lens_size
-from fieldsize.types import CameraIntrinsics, Extrinsics
+from fieldsize.types import Extrinsics
 
-D435_COLOR = CameraIntrinsics(640, 480, 615.0, 614.0, 321.5, 239.2)
+D435_COLOR = make_intrinsics(640, 480, 615.0, 614.0, cx=321.5, cy=239.2)
 
 
 @pytest.mark.parametrize("coeffs", [(0, 0, 0, 0, 0), (0.1, -0.05, 0.001, -0.002, 0.01)])
 def test_deproject_project_round_trip(coeffs):
-    intr = CameraIntrinsics(640, 480, 615.0, 614.0, 321.5, 239.2, coeffs)
+    intr = make_intrinsics(640, 480, 615.0, 614.0, cx=321.5, cy=239.2, coeffs=coeffs)
     rng = np.random.default_rng(1)
     uv = rng.uniform([20, 20], [620, 460], size=(50, 2))
     z = rng.uniform(300, 2000, size=50)
@@ -42,8 +43,8 @@ def test_register_depth_identity_is_unchanged():
 
 
 def test_register_depth_shifts_by_disparity_and_keeps_nearest():
-    depth_intr = CameraIntrinsics(640, 480, 385.0, 385.0, 320.0, 240.0)
-    color_intr = CameraIntrinsics(640, 480, 615.0, 615.0, 320.0, 240.0)
+    depth_intr = make_intrinsics(640, 480, 385.0, cx=320.0, cy=240.0)
+    color_intr = make_intrinsics(640, 480, 615.0, cx=320.0, cy=240.0)
     ext = Extrinsics(np.eye(3), [0.015, 0.0, 0.0])  # depth camera 15 mm left of colour
     depth = np.full((480, 640), 2000, np.uint16)
     depth[200:280, 300:340] = 500  # a near box in front of a far wall

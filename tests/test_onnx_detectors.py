@@ -13,11 +13,12 @@ import cv2
 import numpy as np
 import onnx
 import pytest
+from conftest import make_frame, make_intrinsics
 from onnx import TensorProto, helper, numpy_helper
 
 from fieldsize import registry
 from fieldsize.errors import ConfigError
-from fieldsize.types import CameraIntrinsics, Flag, Frame
+from fieldsize.types import Flag, Frame
 from fieldsize_builtin import _onnx_runtime
 from fieldsize_builtin.detectors import _onnx
 from fieldsize_builtin.detectors._onnx import Letterbox, letterbox, nms
@@ -49,13 +50,13 @@ def constant_model(path: Path, input_hw: tuple[int, int], outputs: dict[str, np.
 def blank_frame(w: int = W, h: int = H, rgb: tuple[int, int, int] = (0, 0, 0)) -> Frame:
     color = np.empty((h, w, 3), np.uint8)
     color[:] = rgb
-    return Frame(0, 0.0, color, np.zeros((h, w), np.uint16), 0.001, CameraIntrinsics(w, h, 500.0, 500.0, w / 2, h / 2))
+    return make_frame(color, intrinsics=make_intrinsics(w, h, 500.0, cx=w / 2, cy=h / 2))  # no depth
 
 
 def photo_frame(path: Path) -> Frame:
     rgb = cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
     h, w = rgb.shape[:2]
-    return Frame(0, 0.0, rgb, np.zeros((h, w), np.uint16), 0.001, CameraIntrinsics(w, h, 500.0, 500.0, w / 2, h / 2))
+    return make_frame(rgb, intrinsics=make_intrinsics(w, h, 500.0, cx=w / 2, cy=h / 2))  # no depth
 
 
 def yolox_row(stride: int, gx: int, gy: int) -> int:

@@ -2,12 +2,13 @@
 
 import numpy as np
 import pytest
+from conftest import make_frame, make_intrinsics
 
 from fieldsize import registry
-from fieldsize.types import CameraIntrinsics, Detections, Flag, Frame
+from fieldsize.types import Detections, Flag
 from fieldsize_builtin._spheroid import complete_silhouettes, silhouette
 
-INTR = CameraIntrinsics(640, 480, 615.0, 615.0, 319.5, 239.5)
+INTR = make_intrinsics()  # 640 x 480, f = 615 px, principal point (319.5, 239.5)
 
 
 def render(spheroids, plane_mm=1500.0, occluders=()):
@@ -45,7 +46,7 @@ def frame_and_detections(spheroids, noise_mm=0.0, holes=0.0, seed=0, **kw):
     depth = depth + rng.normal(0, noise_mm, depth.shape)
     raw = np.round(depth * 10).astype(np.uint16)  # 0.1 mm units keep the test about geometry, not rounding
     raw[rng.random(raw.shape) < holes] = 0
-    frame = Frame(0, 0.0, np.zeros((480, 640, 3), np.uint8), raw, 0.0001, INTR)
+    frame = make_frame(depth=raw, depth_scale=0.0001, intrinsics=INTR)
     boxes = []
     for m in masks:
         ys, xs = np.nonzero(m)

@@ -6,12 +6,14 @@ import itertools
 
 import numpy as np
 import pytest
+from conftest import flat_wall_mm, make_detections, make_intrinsics, with_depth
+from conftest import make_frame as frame_of
 from pydantic import BaseModel, ValidationError
 
 from fieldsize import registry
 from fieldsize.errors import ConfigError
 from fieldsize.geometry import deproject
-from fieldsize.types import CameraIntrinsics, DepthSamples, Detections, Flag, Frame
+from fieldsize.types import DepthSamples, Detections, Flag, Frame
 from fieldsize_builtin._common import kmeans_1d
 from fieldsize_builtin._color_ranges import ColorRange
 from fieldsize_builtin.detectors.color import ColorDetector
@@ -22,7 +24,7 @@ from fieldsize_builtin.sizers.bbox_thin_lens import BBoxThinLens
 from fieldsize_builtin.sizers.depth_contour import DepthContour
 
 W, H, F = 320, 240, 300.0
-INTR = CameraIntrinsics(W, H, F, F, (W - 1) / 2, (H - 1) / 2)
+INTR = make_intrinsics(W, H, F)
 VV, UU = np.mgrid[0:H, 0:W]
 LEAF = (40, 130, 35)
 RED = (200, 30, 30)
@@ -45,10 +47,8 @@ def foliage(seed: int = 0, rgb: tuple[int, int, int] = LEAF) -> np.ndarray:
 
 
 def make_frame(color: np.ndarray | None = None, depth_mm: np.ndarray | None = None, scale: float = 0.001) -> Frame:
-    color = np.zeros((H, W, 3), np.uint8) if color is None else color
-    depth_mm = np.full((H, W), PLANE_MM) if depth_mm is None else depth_mm
-    depth = np.round(depth_mm / (scale * 1000.0)).astype(np.uint16)
-    return Frame(0, 0.0, color, depth, scale, INTR)
+    depth_mm = flat_wall_mm(INTR, PLANE_MM) if depth_mm is None else depth_mm
+    return frame_of(color, depth_mm=depth_mm, intrinsics=INTR, depth_scale=scale)
 
 
 def hemisphere(depth_mm: np.ndarray, u: float, v: float, r_px: float, front_mm: float) -> np.ndarray:
@@ -61,8 +61,7 @@ def hemisphere(depth_mm: np.ndarray, u: float, v: float, r_px: float, front_mm: 
 
 
 def boxes(*xyxy: np.ndarray | list[float]) -> Detections:
-    n = len(xyxy)
-    return Detections(np.array(xyxy, float), np.ones(n), np.zeros(n, np.int64), np.full(n, "tomato", dtype=object))
+    return make_detections(*xyxy, class_name="tomato")
 
 
 def grown(box: np.ndarray, margin: float) -> np.ndarray:
@@ -195,7 +194,7 @@ def test_color_detector_leaf_in_front_of_a_fruit_is_not_part_of_its_mask():
 @pytest.fixture(scope="module")
 def bump_frame() -> tuple[Frame, np.ndarray]:
     """A 60 mm fruit (30 px radius) with its front at 600 mm in front of a plane at 900 mm."""
-    depth = np.full((H, W), PLANE_MM)
+    depth = flat_wall_mm(INTR, PLANE_MM)
     inside = hemisphere(depth, 160, 120, 30, 600.0)
     return make_frame(depth_mm=depth), inside
 
@@ -214,7 +213,7 @@ def test_center_point_fails_on_a_hole_unless_a_fallback_radius_is_set(bump_frame
     frame, inside = bump_frame
     depth = frame.depth.copy()
     depth[119:122, 159:162] = 0  # 3x3 hole at the centre
-    holed = Frame(0, 0.0, frame.color, depth, frame.depth_scale, INTR)
+    holed = with_depth(frame, depth)
     det = boxes(truth_box(inside))
     s = CenterPoint(CenterPoint.Config()).sample(holed, det)
     assert np.isnan(s.depth_mm[0]) and s.flags[0] & Flag.NO_DEPTH
@@ -265,7 +264,7 @@ def test_kmeans_planar_gradient_filter_keeps_fewer_pixels_when_a_is_smaller(bump
 
 def test_kmeans_planar_is_deterministic():
     rng = np.random.default_rng(3)
-    depth = np.full((H, W), PLANE_MM) + rng.normal(0, 4, (H, W))
+    depth = flat_wall_mm(INTR, PLANE_MM) + rng.normal(0, 4, (H, W))
     inside = hemisphere(depth, 160, 120, 30, 650.0)
     depth[inside] += rng.normal(0, 2, inside.sum())
     frame = make_frame(depth_mm=depth)
@@ -282,7 +281,7 @@ def test_kmeans_planar_flags_low_fill_and_no_depth(bump_frame):
     box = truth_box(inside)
     depth = frame.depth.copy()
     depth[:, :155] = 0  # most of the box has no depth
-    sparse = Frame(0, 0.0, frame.color, depth, frame.depth_scale, INTR)
+    sparse = with_depth(frame, depth)
     s = KMeansPlanar(KMeansPlanar.Config()).sample(sparse, boxes(box, [10, 10, 40, 40]))
     assert s.valid_fraction[0] == pytest.approx(36 / 61)
     assert s.flags[0] == 0
@@ -344,8 +343,8 @@ def _samples(depth: list[float], pixel: list[list[float]]) -> DepthSamples:
 
 
 def test_bbox_thin_lens_is_the_pinhole_relation():
-    intr = CameraIntrinsics(W, H, 300.0, 320.0, 150.0, 110.0)
-    frame = Frame(0, 0.0, np.zeros((H, W, 3), np.uint8), np.zeros((H, W), np.uint16), 0.001, intr)
+    intr = make_intrinsics(W, H, 300.0, 320.0, cx=150.0, cy=110.0)
+    frame = frame_of(intrinsics=intr)
     det = boxes([100, 50, 160, 90], [10, 10, 30, 40])
     samples = _samples([500.0, np.nan], [[129.5, 69.5], [19.5, 24.5]])
     m = BBoxThinLens(BBoxThinLens.Config()).size(frame, det, samples)
@@ -359,7 +358,7 @@ def test_bbox_thin_lens_is_the_pinhole_relation():
 @pytest.fixture(scope="module")
 def flat_disc() -> tuple[Frame, np.ndarray]:
     """A flat 60 mm disc at 500 mm on the optical axis: 36 px across at f = 300 (centred between pixels)."""
-    depth = np.full((H, W), PLANE_MM)
+    depth = flat_wall_mm(INTR, PLANE_MM)
     inside = disc(INTR.cx, INTR.cy, 18)
     depth[inside] = 500.0
     return make_frame(depth_mm=depth), inside
@@ -382,7 +381,7 @@ def test_depth_contour_uses_the_largest_contour_of_the_near_cluster(flat_disc):
     frame, inside = flat_disc
     depth = frame.depth.copy()
     depth[100:103, 180:183] = 500  # a speck at the fruit's depth, not attached to it
-    specked = Frame(0, 0.0, frame.color, depth, frame.depth_scale, INTR)
+    specked = with_depth(frame, depth)
     det = boxes(grown(truth_box(inside), 20))
     samples = _samples([500.0], [[INTR.cx, INTR.cy]])
     m = DepthContour(DepthContour.Config()).size(specked, det, samples)
@@ -391,7 +390,7 @@ def test_depth_contour_uses_the_largest_contour_of_the_near_cluster(flat_disc):
 
 def test_depth_contour_falls_back_to_the_box_without_depth(flat_disc):
     frame, inside = flat_disc
-    empty = Frame(0, 0.0, frame.color, np.zeros_like(frame.depth), frame.depth_scale, INTR)
+    empty = with_depth(frame, np.zeros_like(frame.depth))
     det = boxes(truth_box(inside), truth_box(inside))
     samples = _samples([500.0, np.nan], [[INTR.cx, INTR.cy]] * 2)
     m = DepthContour(DepthContour.Config()).size(empty, det, samples)
@@ -408,7 +407,7 @@ def test_sizers_return_empty_measurements_for_no_detections(flat_disc):
 
 def test_kmeans_planar_and_depth_contour_end_to_end_on_a_detected_fruit():
     color = foliage()
-    depth = np.full((H, W), PLANE_MM)
+    depth = flat_wall_mm(INTR, PLANE_MM)
     inside = hemisphere(depth, INTR.cx, INTR.cy, 30, 600.0)
     color[inside] = RED
     frame = make_frame(color, depth)

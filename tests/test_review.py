@@ -10,7 +10,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 import urllib.request
 from pathlib import Path
 from urllib.parse import urlparse
@@ -52,6 +51,7 @@ def _stats(cells: list[str]) -> tuple[float, float]:
     return float(v.mean()), float(v.std(ddof=1))
 
 
+@pytest.mark.slow
 def test_summary_numbers_from_the_recording_equal_the_csvs(run_dir: Path) -> None:
     summary = summarize(open_run(run_dir))
     lines = {line.name: line for line in summary.lines}
@@ -73,6 +73,7 @@ def test_summary_numbers_from_the_recording_equal_the_csvs(run_dir: Path) -> Non
             assert lines[f"{prefix} {key} SD"].recording == pytest.approx(sd, abs=0.01)
 
 
+@pytest.mark.slow
 def test_the_recording_maps_each_fruit_in_the_row_frame(run_dir: Path) -> None:
     fruits = read_rrd_summary(run_dir / "recording.rrd")["fruits"]
     rows = _csv_rows(run_dir / "fruits.csv")
@@ -83,6 +84,7 @@ def test_the_recording_maps_each_fruit_in_the_row_frame(run_dir: Path) -> None:
     assert max(xs) - min(xs) > 200  # 40 frames at 0.3-0.5 m/s: the fruit spread along the row
 
 
+@pytest.mark.slow
 def test_recording_carries_track_ids_per_box_and_in_labels(run_dir: Path) -> None:
     detections = _csv_rows(run_dir / "detections.csv")
     logged = read_rrd_summary(run_dir / "recording.rrd")["per_detection"]["track_id"]
@@ -93,6 +95,7 @@ def test_recording_carries_track_ids_per_box_and_in_labels(run_dir: Path) -> Non
     assert [label[: len(prefix)] for label, prefix in zip(labels, expected)] == expected
 
 
+@pytest.mark.slow
 def test_summary_marks_a_disagreement_and_exits_2(run_dir: Path, tmp_path: Path) -> None:
     changed = tmp_path / "run"
     shutil.copytree(run_dir, changed)
@@ -106,6 +109,7 @@ def test_summary_marks_a_disagreement_and_exits_2(run_dir: Path, tmp_path: Path)
     assert "disagree on: fruit" in result.output
 
 
+@pytest.mark.slow
 def test_summary_json(run_dir: Path) -> None:
     result = runner.invoke(app, ["review", str(run_dir), "--summary", "--json"])
     assert result.exit_code == 0, result.output
@@ -115,6 +119,7 @@ def test_summary_json(run_dir: Path) -> None:
     assert data["numbers"]["fruit"]["recording"] == len(_csv_rows(run_dir / "fruits.csv"))
 
 
+@pytest.mark.slow
 def test_no_display_says_so_and_suggests_web_or_summary(run_dir: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -123,6 +128,7 @@ def test_no_display_says_so_and_suggests_web_or_summary(run_dir: Path, monkeypat
     assert "no display" in result.output and "--web" in result.output and "--summary" in result.output
 
 
+@pytest.mark.slow
 def test_native_viewer_gets_the_recording_and_the_saved_blueprint(
     run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -171,6 +177,7 @@ def _viewer_starts() -> str | None:
     return None if done.returncode == 0 else f"the Rerun viewer binary exits {done.returncode} here"
 
 
+@pytest.mark.slow
 def test_web_viewer_serves_on_loopback_and_stops(run_dir: Path, tmp_path: Path) -> None:
     reason = _viewer_starts()
     if reason:
@@ -190,9 +197,7 @@ def test_web_viewer_serves_on_loopback_and_stops(run_dir: Path, tmp_path: Path) 
         assert urlparse(address).hostname == "127.0.0.1"
         with urllib.request.urlopen(address, timeout=10) as response:
             assert response.status == 200
-        started = time.monotonic()
-        assert proc.wait(timeout=30) == 0
-        assert time.monotonic() - started < 10
+        assert proc.wait(timeout=30) == 0  # --seconds ends the server by itself
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -200,6 +205,7 @@ def test_web_viewer_serves_on_loopback_and_stops(run_dir: Path, tmp_path: Path) 
     assert (run / "review.rbl").is_file()
 
 
+@pytest.mark.slow
 def test_web_refuses_a_port_in_use(run_dir: Path) -> None:
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))

@@ -12,6 +12,8 @@ import numpy as np
 import onnx
 import onnxruntime as ort
 import pytest
+from conftest import flat_wall_mm, make_detections, make_intrinsics
+from conftest import make_frame as frame_of
 from onnx import TensorProto, helper
 
 from fieldsize import registry
@@ -24,7 +26,7 @@ from fieldsize_builtin.samplers.monocular_onnx import MonocularOnnx, paper_vmax,
 from fieldsize_builtin.sizers.bbox_thin_lens import BBoxThinLens
 
 W, H, F = 160, 120, 300.0
-INTR = CameraIntrinsics(W, H, F, F, (W - 1) / 2, (H - 1) / 2)
+INTR = make_intrinsics(W, H, F)
 VV, UU = np.mgrid[0:H, 0:W]
 GREY = {"mean": (0.0, 0.0, 0.0), "std": (1 / 255, 1 / 255, 1 / 255)}  # the test models' r = grey level
 EQ5 = 8 * 0.075 * 367.749  # 8 B Fx with the paper's constants: 220.6494 (metres times relative depth)
@@ -33,16 +35,14 @@ EQ5 = 8 * 0.075 * 367.749  # 8 B Fx with the paper's constants: 220.6494 (metres
 def make_frame(
     grey: np.ndarray | None = None, depth_mm: np.ndarray | None = None, index: int = 0, intr: CameraIntrinsics = INTR
 ) -> Frame:
-    h, w = intr.height, intr.width
-    grey = np.zeros((h, w)) if grey is None else grey
+    """A grey image (each channel the grey level, rounded and clipped to 0..255), depth in mm or none."""
+    grey = np.zeros((intr.height, intr.width)) if grey is None else grey
     color = np.repeat(np.clip(np.round(grey), 0, 255).astype(np.uint8)[..., None], 3, axis=2)
-    depth = np.zeros((h, w), np.uint16) if depth_mm is None else np.round(depth_mm).astype(np.uint16)
-    return Frame(index, index / 30.0, color, depth, 0.001, intr)
+    return frame_of(color, depth_mm=depth_mm, intrinsics=intr, index=index)
 
 
 def boxes(*xyxy: list[float] | np.ndarray) -> Detections:
-    n = len(xyxy)
-    return Detections(np.array(xyxy, float), np.ones(n), np.zeros(n, np.int64), np.full(n, "citrus", dtype=object))
+    return make_detections(*xyxy, class_name="citrus")
 
 
 def centred_box(u: float, v: float, w: float, h: float) -> list[float]:
@@ -126,7 +126,7 @@ def test_known_size_on_a_rendered_sphere_is_within_one_pixel_of_rounding():
 )
 def test_known_size_axis_options_on_a_box_cut_at_the_bottom(axis, expected):
     """35 x 28 px with fx = 300, fy = 320: the width sees the whole 70 mm fruit at 600 mm, the height is cut."""
-    intr = CameraIntrinsics(W, H, 300.0, 320.0, 79.5, 59.5)
+    intr = make_intrinsics(W, H, 300.0, 320.0)  # principal point (79.5, 59.5)
     det = boxes(centred_box(80, 60, 35, 28))
     s = KnownSize(KnownSize.Config(expected_size_mm=70, axis=axis)).sample(make_frame(intr=intr), det)
     assert s.depth_mm[0] == pytest.approx(expected, abs=1e-3)
@@ -156,7 +156,7 @@ def test_known_size_is_biased_by_the_fruit_size_ratio_while_a_depth_sampler_is_n
     silhouette) and by a depth camera (the sphere's front surface). known-size with 70 mm puts a fruit of
     diameter S at Z * 70 / S; the depth camera's centre pixel reads the front surface whatever S is.
     """
-    intr = CameraIntrinsics(W, H, 150.0, 150.0, 80.0, 60.0)  # each fruit on the optical axis
+    intr = make_intrinsics(W, H, 150.0, cx=80.0, cy=60.0)  # each fruit on the optical axis
     known = KnownSize(KnownSize.Config(expected_size_mm=70, axis="width"))
     depth_sampler = CenterPoint(CenterPoint.Config())
     rho2 = (UU - 80.0) ** 2 + (VV - 60.0) ** 2
@@ -165,7 +165,7 @@ def test_known_size_is_biased_by_the_fruit_size_ratio_while_a_depth_sampler_is_n
         for size in (60.0, 65.0, 70.0, 75.0, 80.0):
             r = size / 2
             rho = 150.0 * r / np.sqrt(z**2 - r**2)
-            depth = np.full((H, W), 1800.0)  # the paper's deepest scene distance
+            depth = flat_wall_mm(intr, 1800.0)  # the paper's deepest scene distance
             inside = rho2 <= rho**2
             depth[inside] = z - r + r * (1 - np.sqrt(1 - rho2[inside] / rho**2))  # its front, apex on the axis
             frame = make_frame(depth_mm=depth, intr=intr)
@@ -387,7 +387,7 @@ def test_the_network_runs_once_a_frame_whatever_the_number_of_detections(tmp_pat
     sampler.sample(frame, Detections.empty())
     assert len(runs) == 1
     next_frame = patches_frame(100, [(40, 40, 70)])
-    next_frame = Frame(1, 1 / 30, next_frame.color, next_frame.depth, 0.001, INTR)
+    next_frame = frame_of(next_frame.color, next_frame.depth, intrinsics=INTR, index=1)  # at 1 / 30 s
     assert sampler.sample(next_frame, many).depth_mm[1] == 70.0
     assert len(runs) == 2
     # another recording's frame 1 (new images, same index) is not mistaken for the cached one

@@ -10,6 +10,8 @@ import math
 
 import numpy as np
 import pytest
+from conftest import flat_wall_mm, make_intrinsics
+from conftest import make_frame as frame_of
 from pydantic import BaseModel, ValidationError
 
 from fieldsize import profile, registry
@@ -22,7 +24,7 @@ from fieldsize_builtin.sizers.bbox_thin_lens import BBoxThinLens
 from fieldsize_builtin.sizers.ellipse_fit import EllipseFit
 
 W, H, F = 320, 240, 300.0
-INTR = CameraIntrinsics(W, H, F, F, (W - 1) / 2, (H - 1) / 2)
+INTR = make_intrinsics(W, H, F)
 VV, UU = np.mgrid[0:H, 0:W]
 CANOPY = (40, 70, 30)  # unlit foliage: dark
 MANGO = (145, 155, 105)  # L* 62, a* -12, b* 25: inside the paper's a*/b* window
@@ -72,8 +74,7 @@ def night_scene(*shapes: tuple[np.ndarray, tuple[int, int, int]], seed: int = 0)
 
 
 def make_frame(color: np.ndarray, depth_mm: np.ndarray | float = 2000.0, intr: CameraIntrinsics = INTR) -> Frame:
-    depth = np.broadcast_to(np.asarray(depth_mm, float), (intr.height, intr.width))
-    return Frame(0, 0.0, color, np.round(depth).astype(np.uint16), 0.001, intr)
+    return frame_of(color, depth_mm=depth_mm, intrinsics=intr)
 
 
 def detect(color: np.ndarray, **changes: object) -> Detections:
@@ -251,7 +252,7 @@ def box(x1: float, y1: float, x2: float, y2: float) -> Detections:
 @pytest.fixture
 def centre_depth() -> np.ndarray:
     """Background at 2500 mm; the four pixels around the centre (120, 100) of box (100, 80, 140, 120)."""
-    depth = np.full((H, W), 2500.0)
+    depth = flat_wall_mm(INTR, 2500.0)
     depth[99:101, 119:121] = [[2000, 2002], [2004, 2010]]
     return depth
 
@@ -351,9 +352,9 @@ def test_ellipse_fit_bbox_mode_is_the_ellipses_bounding_box():
 
 
 def test_ellipse_fit_converts_each_axis_with_its_own_focal_length():
-    intr = CameraIntrinsics(W, H, 300.0, 330.0, (W - 1) / 2, (H - 1) / 2)
+    intr = make_intrinsics(W, H, 300.0, 330.0)
     det = _masked(hanging_mango(160.3, 120.6))
-    frame = Frame(0, 0.0, night_scene(), np.zeros((H, W), np.uint16), 0.001, intr)
+    frame = frame_of(night_scene(), intrinsics=intr)  # no depth
     m = EllipseFit(EllipseFit.Config(size_from="axes")).size(frame, det, _samples(det, 2000.0))
     assert m.height_mm[0] == pytest.approx(60 * 2000 / 330, rel=0.02)
     assert m.width_mm[0] == pytest.approx(48 * 2000 / 300, rel=0.02)
@@ -405,7 +406,7 @@ def test_mango_profile_uses_the_full_seed_002_chain():
 def test_mango_profile_sizes_a_whole_mango_at_2_m_and_flags_the_rest():
     """A Kinect v2 colour camera (f = 1060 px) 2 m from a 100 x 80 mm mango (53 x 42 px) hanging by a
     thin stalk; a mango behind a leaf; a bright leaf; a fruit-sized blob at 0.7 m."""
-    intr = CameraIntrinsics(640, 480, 1060.0, 1060.0, 319.5, 239.5)
+    intr = make_intrinsics(640, 480, 1060.0)
     vv, uu = np.mgrid[0:480, 0:640]
 
     def mango(u: float, v: float) -> np.ndarray:
@@ -419,7 +420,7 @@ def test_mango_profile_sizes_a_whole_mango_at_2_m_and_flags_the_rest():
     color = np.array(CANOPY, float) + rng.normal(0, 6, (480, 640, 3))
     for m, rgb in ((whole | stalk, MANGO), (behind & ~leaf, MANGO), (near, MANGO), (bright_leaf, BRIGHT_LEAF)):
         color[m] = rgb
-    depth = np.full((480, 640), 3500.0)
+    depth = flat_wall_mm(intr, 3500.0)
     depth[whole | behind] = 2000.0
     depth[near] = 700.0
     frame = make_frame(np.clip(color, 0, 255).astype(np.uint8), depth, intr)

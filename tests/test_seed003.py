@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import make_detections, make_frame, make_intrinsics, sphere_on_wall_mm, with_depth
 from pydantic import BaseModel, ValidationError
 
 from fieldsize import registry
 from fieldsize.errors import ConfigError
-from fieldsize.types import CameraIntrinsics, DepthSamples, Detections, Flag, Frame
+from fieldsize.types import DepthSamples, Detections, Flag, Frame
 from fieldsize_builtin.samplers.bbox_median import BBoxMedian
 from fieldsize_builtin.samplers.color_kmeans_median import ColorKMeansMedian
 from fieldsize_builtin.samplers.color_median import ColorFilterConfig, ColorMedian
@@ -20,23 +21,13 @@ from fieldsize_builtin.samplers.dbscan_median import DbscanMedian, thin_to_grid
 from fieldsize_builtin.sizers.points_box import PointsBox
 
 W, H, F = 320, 240, 400.0  # 1 px is 1 mm at 400 mm
-INTR = CameraIntrinsics(W, H, F, F, (W - 1) / 2, (H - 1) / 2)
+INTR = make_intrinsics(W, H, F)
 VV, UU = np.mgrid[0:H, 0:W]
 RED = (200, 30, 30)
 LEAF = (40, 130, 35)
 BOARD_MM = 900.0
 FRUIT_CENTER = np.array([0.0, 0.0, 430.0])  # a 60 mm sphere with its front at 400 mm
 FRUIT_R = 30.0
-
-
-def sphere(center: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Ray-cast depth (z, mm) of a sphere through every pixel centre, and the pixels that hit it."""
-    rx, ry = (UU - INTR.cx) / F, (VV - INTR.cy) / F
-    a = rx**2 + ry**2 + 1.0
-    b = rx * center[0] + ry * center[1] + center[2]
-    disc = b * b - a * (center @ center - radius**2)
-    hit = disc >= 0
-    return np.where(hit, (b - np.sqrt(np.maximum(disc, 0.0))) / a, np.inf), hit
 
 
 def truth_box(mask: np.ndarray) -> np.ndarray:
@@ -49,9 +40,7 @@ def grown(box: np.ndarray, margin: float) -> np.ndarray:
 
 
 def boxes(*xyxy: np.ndarray, mask: np.ndarray | None = None) -> Detections:
-    n = len(xyxy)
-    names = np.full(n, "strawberry", dtype=object)
-    return Detections(np.array(xyxy, float), np.ones(n), np.zeros(n, np.int64), names, mask=mask)
+    return make_detections(*xyxy, class_name="strawberry", mask=mask)
 
 
 class Scene:
@@ -60,9 +49,7 @@ class Scene:
     def __init__(self, center: np.ndarray = FRUIT_CENTER, radius: float = FRUIT_R) -> None:
         rng = np.random.default_rng(0)
         self.color = np.clip(np.array(LEAF) + rng.normal(0, 8, (H, W, 3)), 0, 255).astype(np.uint8)
-        self.depth = np.full((H, W), BOARD_MM)
-        z, self.silhouette = sphere(center, radius)
-        self.depth[self.silhouette] = z[self.silhouette]
+        self.depth, self.silhouette = sphere_on_wall_mm(INTR, center, radius, BOARD_MM)  # ray-cast
         self.color[self.silhouette] = RED
         self.fruit = self.silhouette.copy()  # the fruit pixels still visible
 
@@ -72,7 +59,7 @@ class Scene:
         self.fruit &= ~where
 
     def frame(self) -> Frame:
-        return Frame(0, 0.0, self.color, np.round(self.depth).astype(np.uint16), 0.001, INTR)
+        return make_frame(self.color, depth_mm=self.depth, intrinsics=INTR)
 
     def fruit_median(self) -> float:
         return float(np.median(np.round(self.depth[self.fruit])))
@@ -266,7 +253,7 @@ def test_samplers_flag_no_depth_without_valid_depth_and_without_fruit_colour(nam
     sampler = cls(cls.Config(**options))
     depth = frame.depth.copy()
     depth[scene.silhouette] = 0  # the fruit gave no depth (too far, too dark)
-    no_fruit_depth = Frame(0, 0.0, frame.color, depth, frame.depth_scale, INTR)
+    no_fruit_depth = with_depth(frame, depth)
     green_only = boxes(np.array([10.0, 10.0, 60.0, 60.0]))  # board, no red
     s = sampler.sample(no_fruit_depth, boxes(box))
     colour_used = name != "dbscan-median"
@@ -276,7 +263,7 @@ def test_samplers_flag_no_depth_without_valid_depth_and_without_fruit_colour(nam
         assert s.flags[0] == 0 and s.depth_mm[0] == BOARD_MM  # method 4 takes whatever has depth: the board
     s = sampler.sample(frame, green_only)
     assert (s.flags[0] == Flag.NO_DEPTH) == colour_used
-    empty = Frame(0, 0.0, frame.color, np.zeros_like(frame.depth), frame.depth_scale, INTR)
+    empty = with_depth(frame, np.zeros_like(frame.depth))
     s = sampler.sample(empty, boxes(box, grown(box, 5)))
     assert s.flags.tolist() == [int(Flag.NO_DEPTH)] * 2
     assert np.isnan(s.depth_mm).all() and s.valid_fraction.tolist() == [0.0, 0.0]
@@ -287,7 +274,7 @@ def test_dbscan_median_flags_no_depth_when_every_point_is_noise(leafy):
     _, frame, _ = leafy
     depth = np.zeros_like(frame.depth)
     depth[::12, ::12] = 600  # points 18 mm apart: none has a neighbour within 8 mm
-    sparse = Frame(0, 0.0, frame.color, depth, frame.depth_scale, INTR)
+    sparse = with_depth(frame, depth)
     det = boxes(np.array([100.0, 60.0, 220.0, 180.0]), np.array([100.0, 60.0, 110.0, 70.0]))
     s = DbscanMedian(DbscanMedian.Config()).sample(sparse, det)
     assert s.flags.tolist() == [int(Flag.NO_DEPTH)] * 2  # all noise; fewer points than min_samples

@@ -17,6 +17,7 @@ import pytest
 from fieldsize.errors import SinkError, SourceError
 from fieldsize.sinks import CsvSink, ManifestWriter, RerunSink, read_detections_csv, read_frame, read_rrd_summary
 from fieldsize.sinks.csv_sink import COLUMNS
+from fieldsize.survey_end import SurveyEnd
 from fieldsize.types import (
     CameraIntrinsics,
     DepthSamples,
@@ -290,6 +291,7 @@ def test_rrd_survives_a_killed_process(tmp_path: Path) -> None:
     np.testing.assert_array_equal(read_frame(path, 4).depth, make_result(4, 1).frame.depth)
 
 
+@pytest.mark.slow
 def test_ctrl_c_mid_run_leaves_valid_files(tmp_path: Path) -> None:
     """SIGINT lands wherever the loop happens to be; the with-blocks still close both files."""
     script = f"""
@@ -328,6 +330,7 @@ def test_ctrl_c_mid_run_leaves_valid_files(tmp_path: Path) -> None:
     assert s["detections_per_frame"][:frames_written] == [1 + i % 3 for i in range(frames_written)]
 
 
+@pytest.mark.slow
 def test_full_disk_raises_and_leaves_valid_files(tmp_path: Path) -> None:
     """A file-size limit makes writes fail mid-run like a full disk; each sink raises SinkError and
     cuts its file back to the last complete frame."""
@@ -415,7 +418,7 @@ def test_manifest_fields_and_periodic_rewrite(tmp_path: Path) -> None:
     assert (m["frames"], m["detections"], m["status"]) == (2, 5, "running")
 
     writer.write(make_result(2, 1))
-    writer.finish({"frames": 3, "height_mm": {"mean": float("nan")}}, status="complete")
+    writer.finish(SurveyEnd("complete", {"frames": 3, "height_mm": {"mean": float("nan")}}))
     m = json.loads(path.read_text())
     assert (m["frames"], m["detections"], m["status"]) == (3, 6, "complete")
     assert m["end_time"] >= m["start_time"]
@@ -460,7 +463,7 @@ def test_manifest_records_how_the_run_ended(tmp_path: Path) -> None:
 
     with pytest.raises(ValueError):
         with new_manifest(path, None) as writer:
-            writer.finish(status="failed: bad frame\n at 3")  # an explicit finish is kept
+            writer.end("failed: bad frame\n at 3")  # an explicit end is kept
             raise ValueError("later")
     assert json.loads(path.read_text())["status"] == "failed: bad frame at 3"
 

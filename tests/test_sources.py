@@ -560,6 +560,7 @@ def write_folder(folder: Path, camera: dict, stems=("000000", "000001", "000002"
     return folder
 
 
+@pytest.mark.slow
 def test_folder_source_registers_depth_and_keeps_order(tmp_path):
     folder = write_folder(tmp_path / "kinect", camera_yaml(fps=15), stems=("000002", "000000", "000001"))
     source = FolderSource(folder)
@@ -736,9 +737,9 @@ def test_open_source_picks_the_source_from_the_input(recording, tmp_path):
     assert isinstance(open_source(str(recording)), RecordingSource)
     folder = write_folder(tmp_path / "f", camera_yaml(), stems=("0",))
     assert isinstance(open_source(str(folder)), FolderSource)
-    with pytest.raises(SourceError, match=r"^input not found: .*row9.db3 \(expected a RealSense recording"):
+    with pytest.raises(SourceError, match=r"^input not found: .*row9.db3 \(expected .*a RealSense recording"):
         open_source(str(tmp_path / "row9.db3"))
     video = tmp_path / "row1.mp4"
     video.write_bytes(b"\x00" * 10)
-    with pytest.raises(SourceError, match=r"unsupported input '.mp4'.*\.db3 or \.bag.*folder.*'live'"):
+    with pytest.raises(SourceError, match=r"unsupported input '.mp4'.*folder.*'live'.*\(\.db3 or \.bag\)"):
         open_source(str(video))

@@ -86,6 +86,7 @@ def test_output_must_be_db3(tmp_path: Path) -> None:
         generate("lab", tmp_path / "x.bag", frames=1)
 
 
+@pytest.mark.slow
 def test_same_seed_gives_same_truth_bytes_and_pixels(tmp_path: Path) -> None:
     a = generate("field", tmp_path / "a.db3", frames=2, seed=5, width=320, height=240)
     b = generate("field", tmp_path / "b.db3", frames=2, seed=5, width=320, height=240)
@@ -164,6 +165,7 @@ def test_lab_depth_at_fruit_centre_is_the_front_surface_less_the_glass_offset(la
         assert abs(measured - expected) < 3 * sigma + 1.5, (row["fruit_id"], measured, expected)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("frame", [1, 5])  # tilt 0 at 600 and 1500 mm
 def test_wall_noise_matches_the_stereo_model(tmp_path: Path, frame: int) -> None:
     result = generate("wall", tmp_path / "wall.db3", frames=7, seed=2)
@@ -230,6 +232,7 @@ def test_shadow_band_lies_left_of_a_near_fruit_and_has_the_stereo_width(tmp_path
     assert checked >= 3, checked
 
 
+@pytest.mark.slow
 def test_field_has_partly_hidden_fruit_among_leaves(tmp_path: Path) -> None:
     result = generate("field", tmp_path / "field.db3", frames=1, seed=0)
     truth = load_truth(result.truth)
@@ -245,6 +248,7 @@ def test_field_has_partly_hidden_fruit_among_leaves(tmp_path: Path) -> None:
     assert np.all((truth["x1"] <= u) & (u <= truth["x2"]) & (truth["y1"] <= v) & (v <= truth["y2"]))
 
 
+@pytest.mark.slow
 def test_row_camera_moves_and_fruit_keep_their_ids(tmp_path: Path) -> None:
     result = generate("row", tmp_path / "row.db3", frames=12, seed=4, width=320, height=240)
     truth = load_truth(result.truth)

@@ -129,6 +129,7 @@ def test_mount_formula_and_limits() -> None:
         generate("lab", Path("unused.db3"), frames=1, mount=mount)
 
 
+@pytest.mark.slow
 def test_mounted_wall_shows_the_ground_below_a_far_wall(tmp_path: Path) -> None:
     mount = MountPose(height_mm=700, pitch_deg=-10, roll_deg=0)
     result = generate("wall", tmp_path / "wall.db3", frames=7, seed=0, mount=mount)
@@ -179,6 +180,7 @@ def test_same_seed_gives_the_same_board(tmp_path: Path) -> None:
         np.testing.assert_array_equal(x.depth, y.depth)
 
 
+@pytest.mark.slow
 def test_cli_maps_fault_and_mount_flags(tmp_path: Path) -> None:
     runner = CliRunner()
     out = tmp_path / "g.db3"

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
+from conftest import make_frame, make_intrinsics
 
-from fieldsize.types import CameraIntrinsics, DepthSamples, Detections, Flag, Frame, FrameResult, Measurements
+from fieldsize.types import DepthSamples, Detections, Flag, Frame, FrameResult, Measurements
 
 
 def dets(n):
@@ -35,7 +36,7 @@ def test_flags_are_described_and_combined():
 
 
 def test_frame_validates_shapes():
-    intr = CameraIntrinsics(64, 48, 50, 50, 32, 24)
+    intr = make_intrinsics(64, 48, 50, cx=32, cy=24)
     color = np.zeros((48, 64, 3), np.uint8)
     Frame(0, 0.0, color, np.zeros((48, 64), np.uint16), 0.001, intr)
     with pytest.raises(ValueError, match="frame.depth"):
@@ -45,8 +46,7 @@ def test_frame_validates_shapes():
 
 
 def test_frame_result_requires_aligned_records():
-    intr = CameraIntrinsics(64, 48, 50, 50, 32, 24)
-    frame = Frame(0, 0.0, np.zeros((48, 64, 3), np.uint8), np.zeros((48, 64), np.uint16), 0.001, intr)
+    frame = make_frame(intrinsics=make_intrinsics(64, 48, 50, cx=32, cy=24))  # black, no depth
     samples = DepthSamples(np.zeros(2), np.ones(2), np.zeros((2, 2)))
     with pytest.raises(ValueError, match="2 detections but 2 samples and 0 measurements"):
         FrameResult(frame, dets(2), samples, Measurements.empty())

@@ -8,7 +8,6 @@ detector's HSV ranges (so the detector can see it at all), at least `MIN_VISIBLE
 
 from __future__ import annotations
 
-import csv
 import os
 import platform
 import tempfile
@@ -24,6 +23,7 @@ from fieldsize import profile as profiles
 from fieldsize.bench.accuracy import synth_recording
 from fieldsize.evaluate import fruit_owner, match, read_truth, track_votes
 from fieldsize.sinks import read_detections_csv
+from fieldsize.sinks.fruits_csv import FruitRow, read_fruits_csv
 from fieldsize.pipeline import SurveyStats
 from fieldsize.survey import survey
 
@@ -74,7 +74,7 @@ class SurveyedRow:
     """A synth row surveyed with a profile, its fused fruit tied to the truth fruit they are."""
 
     truth: dict[int, dict[str, np.ndarray]]
-    fruits: list[dict[str, str]]  # fruits.csv rows
+    fruits: list[FruitRow]  # fruits.csv rows
     owners: list[int | None]  # per fruit: the truth fruit most of its detections matched (None: no truth fruit)
     true_size: dict[int, tuple[float, float]]  # truth fruit -> (height, width) mm
     detection_errors: list[float]  # height and width of every sized detection on a truth fruit, estimate - truth
@@ -87,8 +87,7 @@ def survey_row(recording: Path, profile_name: str, out_dir: Path) -> SurveyedRow
     if outputs.fruits_csv is None:
         raise ValueError(f"profile {profile_name} has no tracker: nothing to count")
     detections = read_detections_csv(outputs.detections_csv)
-    with open(outputs.fruits_csv, newline="") as f:
-        fruits = list(csv.DictReader(f))
+    fruits = read_fruits_csv(outputs.fruits_csv)
     true_size: dict[int, tuple[float, float]] = {}
     for cols in truth.values():
         for fid, h, w in zip(cols["fruit_id"], cols["height_mm"], cols["width_mm"]):
@@ -107,8 +106,7 @@ def survey_row(recording: Path, profile_name: str, out_dir: Path) -> SurveyedRow
             if np.isfinite([h, w]).all():
                 detection_errors += [h - cols["height_mm"][t], w - cols["width_mm"][t]]
     votes = track_votes(truth, detections, MIN_IOU)
-    owners = [fruit_owner([int(i) for i in f.get("track_ids", "").split("|") if i] or [int(f["fruit_id"])], votes)
-              for f in fruits]
+    owners = [fruit_owner(list(f.track_ids) or [f.fruit_id], votes) for f in fruits]
     return SurveyedRow(truth, fruits, owners, true_size, detection_errors, stats)
 
 
@@ -129,15 +127,16 @@ def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
     per_truth = Counter(o for o in owners if o in detectable)
     fused_errors, covered = [], []
     for f, owner in zip(fruits, owners):
-        if owner is None or f["sized"] != "1":
+        if owner is None or not f.sized:
             continue
-        for axis, truth_value in zip(("height", "width"), true_size[owner]):
-            error = float(f[f"{axis}_mm"]) - truth_value
+        for (value, ci95), truth_value in zip(((f.height_mm, f.height_ci95_mm), (f.width_mm, f.width_ci95_mm)),
+                                              true_size[owner]):
+            error = value - truth_value
             fused_errors.append(error)
-            covered.append(abs(error) <= float(f[f"{axis}_ci95_mm"]))
+            covered.append(abs(error) <= ci95)
     return CountResult(
         seed=seed, truth_fruit=len(all_fruit), detectable=len(detectable), counted=len(fruits),
-        sized=sum(f["sized"] == "1" for f in fruits), found=len(per_truth),
+        sized=sum(f.sized for f in fruits), found=len(per_truth),
         duplicates=sum(n - 1 for n in per_truth.values()), unmatched=sum(o is None for o in owners),
         track_ms=stats.ms_per_frame().get("track", float("nan")),
         detection_size_rmse=_rms(row.detection_errors), fused_size_rmse=_rms(fused_errors),

@@ -47,9 +47,9 @@ def check_export(seeds: list[int], frames: int, profile_name: str, work: Path, o
         row = survey_row(synth_recording("row", seed, frames), profile_name, run)
         counted += len(row.fruits)
         for fruit, owner in zip(row.fruits, row.owners):
-            if owner is not None and fruit["sized"] == "1":
+            if owner is not None and fruit.sized:
                 h, w = row.true_size[owner]
-                reference_rows.append((fruit["class_name"], h, w))
+                reference_rows.append((fruit.class_name, h, w))
         runs.append(run)
     reference = work / "truth_of_sized_fruit.csv"
     with open(reference, "w", newline="", encoding="utf-8") as f:

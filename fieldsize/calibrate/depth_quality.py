@@ -31,10 +31,10 @@ from fieldsize.calibrate.plane import (
     roi_points,
 )
 from fieldsize.calibrate.report import CheckReport, judge
+from fieldsize.calibrate.stereo import D435_BASELINE_MM
 from fieldsize.errors import SourceError
 from fieldsize.types import Frame
 
-D435_BASELINE_MM = 50.0
 D435_SUBPIXEL_PX = 0.08
 
 

@@ -17,7 +17,7 @@ from fieldsize.calibrate.plane import fit_robust, roi_points, roi_slices
 from fieldsize.calibrate.report import CheckReport
 from fieldsize.errors import SourceError
 from fieldsize.sinks import RerunSink
-from fieldsize.sources import open_source
+from fieldsize.sources import find_source, open_source
 from fieldsize.types import DepthSamples, Detections, Frame, FrameResult, Measurements
 
 MAX_FRAMES_PER_INPUT = 30
@@ -32,12 +32,13 @@ def report_markdown(report: CheckReport) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _recorded_inputs(inputs: list[str]) -> list[str]:
-    """Inputs that can be played again: recordings and folders (not a live camera, not loose images)."""
+def _replayable_inputs(inputs: list[str]) -> list[str]:
+    """Inputs whose source can play them again (a recording, a folder; not a live camera). Loose images,
+    which no source accepts, are left out too."""
     out = []
     for spec in inputs:
-        path = Path(spec)
-        if spec != "live" and (path.is_dir() or path.suffix in (".db3", ".bag")):
+        source = find_source(spec)
+        if source is not None and source.replayable:
             out.append(spec)
     return out
 
@@ -46,7 +47,7 @@ def log_check(path: Path, report: CheckReport, inputs: list[str], max_frames: in
     """Write `path`: the first frames of each replayable input, then the report."""
     board = _board_detector(report)
     with RerunSink(path, application_id="fieldsize-calibrate") as sink:
-        for spec in _recorded_inputs(inputs):
+        for spec in _replayable_inputs(inputs):
             try:
                 with open_source(spec) as source:
                     for n, frame in enumerate(source):

@@ -1,11 +1,15 @@
-"""`fieldsize`: the Typer application. Each command group lives in its own module."""
+"""`fieldsize`: the Typer application. Each command group lives in its own module.
+
+The command modules import only typer and light modules at the top and the rest in their command
+bodies, so that `fieldsize --help` and `--version` start fast (tests/test_cli_startup.py).
+"""
 
 from __future__ import annotations
 
 import typer
 
 from fieldsize import __version__
-from fieldsize.cli import bench, calibrate, export, plugins, record, review, survey, synth
+from fieldsize.cli import bench, calibrate, export, plugins, profiles, record, review, survey, synth
 
 app = typer.Typer(
     name="fieldsize",
@@ -20,6 +24,7 @@ app.command("record")(record.record_command)
 app.command("export")(export.export_command)
 app.command("review")(review.review_command)
 app.add_typer(plugins.app, name="plugins")
+app.add_typer(profiles.app, name="profiles")
 app.add_typer(bench.app, name="bench")
 app.add_typer(calibrate.app, name="calibrate")
 
@@ -39,3 +44,7 @@ def _root(
 
 def main() -> None:
     app()
+
+
+if __name__ == "__main__":
+    main()

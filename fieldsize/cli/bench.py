@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 
 from fieldsize.cli.edge import console, err_console, handle_errors
-from fieldsize.profile import DEFAULT_PROFILE
+from fieldsize.profile_files import DEFAULT_PROFILE
 
 app = typer.Typer(help="Benchmarks: speed and accuracy (results go to docs/benchmarks/).", no_args_is_help=True)
 

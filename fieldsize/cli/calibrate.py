@@ -3,31 +3,22 @@ pass / warn / fail table, writes `--report PATH` (JSON) and can log its target a
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cv2
-import numpy as np
 import typer
-import yaml
-from pydantic import ValidationError
 from rich.table import Table
 
-from fieldsize.calibrate import autocal
-from fieldsize.calibrate import depth_quality as _dq
-from fieldsize.calibrate import distance as _distance
-from fieldsize.calibrate import mount as _mount
-from fieldsize.calibrate.calibration_file import load_calibration, update_calibration
-from fieldsize.calibrate.plane import parse_roi
-from fieldsize.calibrate.board import BoardSpec, parse_squares
-from fieldsize.calibrate.intrinsics import check_intrinsics, detect_views
-from fieldsize.calibrate.registration import check_registration
-from fieldsize.calibrate.recording import log_check
-from fieldsize.calibrate.report import CheckReport
+from fieldsize.calibrate.stereo import D435_BASELINE_MM
 from fieldsize.cli.edge import console, handle_errors
 from fieldsize.errors import SourceError
-from fieldsize.sources import open_source
-from fieldsize.types import CameraIntrinsics
+
+if TYPE_CHECKING:  # the checks import NumPy, OpenCV and Rerun: only a command that runs one loads them
+    import numpy as np
+
+    from fieldsize.calibrate.board import BoardSpec
+    from fieldsize.calibrate.report import CheckReport
+    from fieldsize.types import CameraIntrinsics
 
 app = typer.Typer(help="Calibration checks: depth quality, intrinsics, registration, distance, mount, on-chip.",
                   no_args_is_help=True)
@@ -56,10 +47,14 @@ _IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
 def _board_options(board: str, squares: str, square_mm: float, marker_mm: float, dictionary: str) -> BoardSpec:
+    from fieldsize.calibrate.board import BoardSpec, parse_squares
+
     return BoardSpec(board, parse_squares(squares), square_mm, marker_mm, dictionary)  # type: ignore[arg-type]
 
 
 def _read_image(path: Path) -> np.ndarray:
+    import cv2
+
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
         raise SourceError(f"cannot read image {path}")
@@ -67,29 +62,40 @@ def _read_image(path: Path) -> np.ndarray:
 
 
 def _colour_images(inputs: list[str]) -> tuple[list[tuple[str, np.ndarray]], CameraIntrinsics | None]:
-    """Named RGB images from image files, folders of images, recordings or camera folders (these also give
-    the stored colour intrinsics)."""
+    """Named RGB images from whatever an installed source opens (recordings, camera folders: these also
+    give the stored colour intrinsics), and from image files and folders of images, which no source takes."""
+    from fieldsize.sources import find_source, open_source
+
     images: list[tuple[str, np.ndarray]] = []
     stored: CameraIntrinsics | None = None
     for spec in inputs:
         path = Path(spec).expanduser()
-        if path.is_file() and path.suffix.lower() in _IMAGE_SUFFIXES:
-            images.append((path.name, _read_image(path)))
-        elif path.is_dir() and not (path / "camera.yaml").is_file():
-            files = sorted(p for p in path.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
-            if not files:
-                raise SourceError(f"no images ({', '.join(_IMAGE_SUFFIXES)}) in {path}")
-            images.extend((p.name, _read_image(p)) for p in files)
-        else:
-            with open_source(spec) as source:
-                for frame in source.frames():
-                    images.append((f"{path.name}#{frame.index}", frame.color))
-                    stored = frame.intrinsics
+        is_image = path.is_file() and path.suffix.lower() in _IMAGE_SUFFIXES
+        if (is_image or path.is_dir()) and find_source(spec) is None:
+            images.extend(_plain_images(path))
+            continue
+        with open_source(spec) as source:
+            for frame in source.frames():
+                images.append((f"{path.name}#{frame.index}", frame.color))
+                stored = frame.intrinsics
     return images, stored
+
+
+def _plain_images(path: Path) -> list[tuple[str, np.ndarray]]:
+    """An image file, or a folder's images in name order."""
+    if path.is_file():
+        return [(path.name, _read_image(path))]
+    files = sorted(p for p in path.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
+    if not files:
+        raise SourceError(f"no images ({', '.join(_IMAGE_SUFFIXES)}) in {path}")
+    return [(p.name, _read_image(p)) for p in files]
 
 
 def _load_expected(path: Path) -> CameraIntrinsics:
     """The colour intrinsics of a camera.yaml (the folder-input format)."""
+    import yaml
+    from pydantic import ValidationError
+
     from fieldsize.sources.folder import CameraConfig
 
     try:
@@ -105,6 +111,8 @@ def _load_expected(path: Path) -> CameraIntrinsics:
 def _finish(
     report: CheckReport, report_path: Path | None, rrd_path: Path | None = None, inputs: list[str] | None = None
 ) -> None:
+    from fieldsize.calibrate.recording import log_check
+
     print_report(report)
     if report_path is not None:
         report.write(report_path)
@@ -137,6 +145,10 @@ def intrinsics_command(
     dictionary: str = _DICTIONARY, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Calibrate the colour camera from board views; compare with the stored intrinsics."""
+    import numpy as np
+
+    from fieldsize.calibrate.intrinsics import check_intrinsics, detect_views
+
     spec = _board_options(board, squares, square_mm, marker_mm, dictionary)
     images, stored = _colour_images(inputs)
     if expected is not None:
@@ -157,6 +169,11 @@ def registration_command(
     dictionary: str = _DICTIONARY, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Colour-to-depth registration error (px, mm) and plane agreement from a board seen in both."""
+    from dataclasses import replace
+
+    from fieldsize.calibrate.registration import check_registration
+    from fieldsize.sources import open_source
+
     spec = replace(_board_options(board, squares, square_mm, marker_mm, dictionary), plate_margin_mm=plate_margin_mm)
     with open_source(input) as source:
         report = check_registration(source.frames(), spec, input, max_frames)
@@ -176,6 +193,8 @@ def on_chip_command(
     report_path: Path | None = _REPORT,
 ) -> None:
     """A live D4xx's on-chip calibration; its health says whether the camera needs recalibrating."""
+    from fieldsize.calibrate import autocal
+
     device = autocal.open_device(serial)
     _finish(autocal.run_on_chip(device, speed, int(timeout_s * 1000), apply), report_path)
 
@@ -189,6 +208,8 @@ def tare_command(
     report_path: Path | None = _REPORT,
 ) -> None:
     """A live D4xx's tare calibration against a flat target at a known distance."""
+    from fieldsize.calibrate import autocal
+
     device = autocal.open_device(serial)
     _finish(autocal.run_tare(device, ground_truth_mm, accuracy, int(timeout_s * 1000), apply), report_path)
 
@@ -209,13 +230,17 @@ def depth_quality_command(
     input_spec: str = typer.Argument(..., metavar="INPUT", help="recording, folder or 'live'"),
     distance_mm: float | None = typer.Option(None, "--distance-mm", help="true distance to the target"),
     roi: str = typer.Option("0.3,0.3,0.7,0.7", "--roi", help="x0,y0,x1,y1 as fractions of the image"),
-    baseline_mm: float = typer.Option(_dq.D435_BASELINE_MM, "--baseline-mm", help="stereo baseline"),
+    baseline_mm: float = typer.Option(D435_BASELINE_MM, "--baseline-mm", help="stereo baseline"),
     max_frames: int = _MAX_FRAMES, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Fill rate, plane RMS, sub-pixel RMS, Z accuracy and tilt on a flat target (Intel's Depth Quality Tool)."""
+    from fieldsize.calibrate.depth_quality import check_depth_quality
+    from fieldsize.calibrate.plane import parse_roi
+    from fieldsize.sources import open_source
+
     region = parse_roi(roi)
     with open_source(input_spec) as source:
-        report = _dq.check_depth_quality(source, distance_mm, input_spec, region, baseline_mm, max_frames)
+        report = check_depth_quality(source, distance_mm, input_spec, region, baseline_mm, max_frames)
     _finish(report, report_path, rrd_path, [input_spec])
 
 
@@ -232,19 +257,24 @@ def distance_command(
     save: Path | None = _SAVE, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Slope, bias, R2 and bias-corrected RMSE over known distances; --save stores the depth correction."""
+    from fieldsize.calibrate import distance
+    from fieldsize.calibrate.calibration_file import update_calibration
+    from fieldsize.calibrate.plane import parse_roi
+    from fieldsize.sources import open_source
+
     region = parse_roi(roi)
     samples, camera = [], {}
     for spec in inputs:
-        path, known = _distance.parse_input(spec)
+        path, known = distance.parse_input(spec)
         with open_source(path) as source:
             camera = _camera(source.info)
-            planes = None if known is not None else _distance.scene_planes(path)
-            samples += _distance.measure_samples(source, path, known, planes, region, max_frames)
-    report = _distance.check_distance(samples, ", ".join(inputs))
+            planes = None if known is not None else distance.scene_planes(path)
+            samples += distance.measure_samples(source, path, known, planes, region, max_frames)
+    report = distance.check_distance(samples, ", ".join(inputs))
     if save is not None:
         update_calibration(save, "distance", report.status, camera,
                            depth_correction=report.details["depth_correction"])
-    _finish(report, report_path, rrd_path, [_distance.parse_input(spec)[0] for spec in inputs])
+    _finish(report, report_path, rrd_path, [distance.parse_input(spec)[0] for spec in inputs])
 
 
 @app.command("mount")
@@ -258,11 +288,16 @@ def mount_command(
     """Camera height, pitch and roll from the ground plane; --save stores the camera-to-world transform.
 
     When the --save file already holds a depth correction (from `distance`), depth is corrected first."""
+    from fieldsize.calibrate.mount import check_mount
+    from fieldsize.calibrate.calibration_file import load_calibration, update_calibration
+    from fieldsize.calibrate.plane import parse_roi
+    from fieldsize.sources import open_source
+
     region = parse_roi(roi)
     correction = load_calibration(save).depth_correction if save is not None and save.exists() else None
     with open_source(input_spec) as source:
         camera = _camera(source.info)
-        report, mount = _mount.check_mount(source, input_spec, region, max_frames, correction=correction)
+        report, mount = check_mount(source, input_spec, region, max_frames, correction=correction)
     if save is not None and mount is not None:
         update_calibration(save, "mount", report.status, camera, mount=mount.model_dump())
     _finish(report, report_path, rrd_path, [input_spec])

@@ -9,8 +9,6 @@ import typer
 
 from fieldsize.cli.edge import console, handle_errors
 from fieldsize.errors import ConfigError
-from fieldsize.export import build_report, choose_scheme, read_runs, write_outputs
-from fieldsize.export.reference import read_reference
 
 
 def parse_bands(text: str | None) -> list[float] | None:
@@ -39,6 +37,9 @@ def export_command(
     ] = None,
 ) -> None:
     """Counts, shares, mean, SD, percentiles, mass, CI and sample size per fruit class and size class."""
+    from fieldsize.export import build_report, choose_scheme, read_runs, write_outputs
+    from fieldsize.export.reference import read_reference
+
     loaded = read_runs(runs)
     chosen = choose_scheme(loaded, scheme, parse_bands(bands), axis)
     sample = None

@@ -6,12 +6,8 @@ import json
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
-from fieldsize import registry
 from fieldsize.cli.edge import console, handle_errors
-from fieldsize.errors import PluginError
-from fieldsize.protocols import KINDS
 
 app = typer.Typer(help="List installed plugins and show their options.", no_args_is_help=True)
 
@@ -20,6 +16,10 @@ app = typer.Typer(help="List installed plugins and show their options.", no_args
 @handle_errors
 def list_plugins() -> None:
     """Every installed detector, sampler and sizer; broken plugins are listed with their error."""
+    from rich.table import Table
+
+    from fieldsize import registry
+
     table = Table(show_header=True, header_style="bold")
     for column in ("kind", "name", "package", "version", "status"):
         table.add_column(column)
@@ -38,6 +38,12 @@ def show_plugin(
     kind: Annotated[str | None, typer.Option("--kind", help="detectors, samplers or sizers (when names clash).")] = None,
 ) -> None:
     """A plugin's description and options (from its Config model)."""
+    from rich.table import Table
+
+    from fieldsize import registry
+    from fieldsize.errors import PluginError
+    from fieldsize.protocols import KINDS
+
     kinds = [kind] if kind else [k for k in KINDS if name in registry.names(k)]
     if not kinds:
         everything = ", ".join(f"{k}: {', '.join(registry.names(k))}" for k in KINDS)

@@ -4,19 +4,19 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
-import numpy as np
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from fieldsize.cli.edge import console, err_console, handle_errors
-from fieldsize.pipeline import SurveyStats
-from fieldsize.profile import DEFAULT_PROFILE
-from fieldsize.sample import ensure_sample, sample_path
-from fieldsize.survey import SurveyOutputs, survey
-from fieldsize.types import FrameResult
+from fieldsize.profile_files import DEFAULT_PROFILE
+
+if TYPE_CHECKING:
+    from rich.table import Table
+
+    from fieldsize.pipeline import SurveyStats
+    from fieldsize.survey import SurveyOutputs
+    from fieldsize.types import FrameResult
 
 
 def default_out_dir() -> Path:
@@ -24,6 +24,10 @@ def default_out_dir() -> Path:
 
 
 def _sample_input() -> str:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from fieldsize.sample import ensure_sample, sample_path
+
     if not sample_path().is_file():
         err_console.print("no input given: generating the built-in sample row recording (once) ...")
         with Progress(TextColumn("sample"), BarColumn(), MofNCompleteColumn(), console=err_console) as bar:
@@ -36,6 +40,9 @@ def _sample_input() -> str:
 
 
 def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
+    import numpy as np
+    from rich.table import Table
+
     table = Table(title="survey summary", show_header=True, header_style="bold")
     table.add_column("what")
     table.add_column("value", justify="right")
@@ -83,6 +90,10 @@ def survey_command(
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
 ) -> None:
     """Detect, locate and size every fruit, writing detections.csv, recording.rrd and manifest.json."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from fieldsize.survey import survey
+
     input_spec = input if input is not None else _sample_input()
     out_dir = out or default_out_dir()
     progress = Progress(

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from fieldsize.cli.edge import console, err_console, handle_errors
 from fieldsize.errors import ConfigError
@@ -41,6 +40,8 @@ def synth_command(
         float | None, typer.Option(help="Mount: roll about the optical axis, > 0 lowers the right side [0].")] = None,
 ) -> None:
     """Render a synthetic scene through a D435-like depth model into a real .db3 recording."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
     from fieldsize.synth import CameraFaults, MountPose, generate
 
     faults = CameraFaults(1.0 + focal_error_pct / 100.0, 1.0 + depth_scale_error_pct / 100.0,

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import csv
 import json
-import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from fieldsize.errors import SourceError
+from fieldsize.sinks.fruits_csv import read_fruits_csv
 
 
 @dataclass(frozen=True)
@@ -33,31 +32,12 @@ class Run:
     fruits: list[FruitRecord]
 
 
-NEEDED = ("fruit_id", "class_name", "sized", "height_mm", "width_mm", "height_ci95_mm", "width_ci95_mm", "mass_g")
-
-
-def _float(cell: str) -> float:
-    return float(cell) if cell.strip() else math.nan
-
-
-def read_fruits_csv(path: Path, run: str) -> list[FruitRecord]:
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            reader = csv.DictReader(f)
-            missing = [c for c in NEEDED if c not in (reader.fieldnames or [])]
-            if missing:
-                raise SourceError(f"{path}: not a fieldsize fruits CSV (lacks {', '.join(missing)})")
-            return [
-                FruitRecord(
-                    run, int(r["fruit_id"]), r["class_name"], r["sized"] == "1", _float(r["height_mm"]),
-                    _float(r["width_mm"]), _float(r["height_ci95_mm"]), _float(r["width_ci95_mm"]), _float(r["mass_g"]),
-                )
-                for r in reader
-            ]
-    except (ValueError, KeyError) as exc:
-        raise SourceError(f"{path}: unreadable fruits CSV ({exc})") from None
-    except OSError as exc:
-        raise SourceError(f"cannot read {path}: {exc.strerror}") from None
+def read_fruits(path: Path, run: str) -> list[FruitRecord]:
+    return [
+        FruitRecord(run, r.fruit_id, r.class_name, r.sized, r.height_mm, r.width_mm, r.height_ci95_mm,
+                    r.width_ci95_mm, r.mass_g)
+        for r in read_fruits_csv(path)
+    ]
 
 
 def read_run(path: Path) -> Run:
@@ -75,7 +55,7 @@ def read_run(path: Path) -> Run:
             profile = json.loads(manifest.read_text(encoding="utf-8")).get("profile") or {}
         except (OSError, json.JSONDecodeError) as exc:
             raise SourceError(f"{manifest}: unreadable manifest ({exc})") from None
-    return Run(path, path.name, profile, read_fruits_csv(fruits_csv, path.name))
+    return Run(path, path.name, profile, read_fruits(fruits_csv, path.name))
 
 
 def read_runs(paths: list[Path]) -> list[Run]:

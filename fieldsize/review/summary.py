@@ -7,7 +7,6 @@ that much and still agree; counts must be equal.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ import numpy as np
 from fieldsize.errors import SourceError
 from fieldsize.review.run_dir import RunFolder
 from fieldsize.sinks import read_detections_csv, read_rrd_summary
+from fieldsize.sinks.fruits_csv import read_fruits_csv
 
 MM_TOLERANCE = 0.01  # the CSVs' rounding
 
@@ -109,16 +109,16 @@ def _recording_side(run: RunFolder) -> tuple[_Side, bool]:
 
 def _csv_side(run: RunFolder) -> _Side:
     rows = read_detections_csv(run.detections_csv) if run.detections_csv.is_file() else None
-    fruits = _read_fruits_csv(run.fruits_csv)
+    fruits = read_fruits_csv(run.fruits_csv) if run.fruits_csv.is_file() else None
     tracked = rows is not None and all("track_id" in r for r in rows)
     return _Side(
         frames=_manifest_frames(run.manifest),
         box_height_mm=[r["height_mm"] for r in rows] if rows is not None else None,
         box_width_mm=[r["width_mm"] for r in rows] if rows is not None else None,
         track_ids=[r["track_id"] for r in rows] if rows is not None and tracked else None,
-        fruit_sized=[r["sized"] == "1" for r in fruits] if fruits is not None else None,
-        fruit_height_mm=[_float(r["height_mm"]) for r in fruits] if fruits is not None else None,
-        fruit_width_mm=[_float(r["width_mm"]) for r in fruits] if fruits is not None else None,
+        fruit_sized=[r.sized for r in fruits] if fruits is not None else None,
+        fruit_height_mm=[r.height_mm for r in fruits] if fruits is not None else None,
+        fruit_width_mm=[r.width_mm for r in fruits] if fruits is not None else None,
     )
 
 
@@ -155,20 +155,6 @@ def _numbers(side: _Side) -> dict[str, tuple[float | None, str]]:
             numbers[f"{prefix} {name} mean"] = (mean, "mm")
             numbers[f"{prefix} {name} SD"] = (sd, "mm")
     return numbers
-
-
-def _read_fruits_csv(path: Path) -> list[dict[str, str]] | None:
-    if not path.is_file():
-        return None
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            return list(csv.DictReader(f))
-    except (OSError, csv.Error) as exc:
-        raise SourceError(f"cannot read {path}: {exc}") from None
-
-
-def _float(cell: str) -> float:
-    return float(cell) if cell != "" else math.nan
 
 
 def _manifest_frames(path: Path) -> int | None:

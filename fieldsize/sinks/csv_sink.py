@@ -13,12 +13,15 @@ import math
 import os
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
 from fieldsize.errors import SinkError, SourceError
 from fieldsize.types import Flag, FrameResult
+
+if TYPE_CHECKING:
+    from fieldsize.survey_end import SurveyEnd
 
 # column -> decimals (None: written as is)
 COLUMNS: dict[str, int | None] = {
@@ -41,7 +44,7 @@ COLUMNS: dict[str, int | None] = {
     "flags": None,
     "track_id": None,  # empty without a tracker; -1 for a detection no track took
 }
-# Added after COLUMNS when the survey's calibration has a mount transform (world frame: see MountTransform).
+# Added after COLUMNS when the survey's calibration has a mount (the world stage: fieldsize.world).
 WORLD_COLUMNS: dict[str, int | None] = {"world_x_mm": 2, "world_y_mm": 2, "world_z_mm": 2}
 TEXT_COLUMNS = ("class_name", "flags")
 
@@ -51,15 +54,13 @@ def _number(value: float, decimals: int) -> str:
     return f"{value:.{decimals}f}" if math.isfinite(value) else ""
 
 
-def frame_rows(result: FrameResult, mount: Any = None) -> list[list[str]]:
-    """The CSV rows of one frame, in COLUMNS order, already formatted.
-
-    With `mount` (a calibration MountTransform: `.apply(points_mm)`) the WORLD_COLUMNS follow.
-    """
+def frame_rows(result: FrameResult, world_columns: bool = False) -> list[list[str]]:
+    """The CSV rows of one frame, in COLUMNS order, already formatted; with `world_columns` the
+    WORLD_COLUMNS follow (empty where the measurements have no world position)."""
     frame, det, samples, meas = result.frame, result.detections, result.samples, result.measurements
     flags = result.flags
-    columns = {**COLUMNS, **WORLD_COLUMNS} if mount is not None else COLUMNS
-    world = mount.apply(meas.center_mm) if mount is not None else np.full((len(result), 3), math.nan)
+    columns = {**COLUMNS, **WORLD_COLUMNS} if world_columns else COLUMNS
+    world = meas.world_mm if meas.world_mm is not None else np.full((len(result), 3), math.nan)
     rows = []
     for i in range(len(result)):
         values: dict[str, Any] = {
@@ -101,11 +102,12 @@ class CsvSink:
     """Writes detections.csv as frames arrive. Opens (and writes the header) on construction.
 
     Each frame's rows go out in one write followed by a flush, so an interrupt never leaves part of a frame.
+    `world_columns`: the survey has a world stage, so the world position columns are written.
     """
 
-    def __init__(self, path: str | Path, mount: Any = None) -> None:
+    def __init__(self, path: str | Path, world_columns: bool = False) -> None:
         self.path = Path(path)
-        self.mount = mount
+        self.world_columns = world_columns
         self.rows_written = 0
         self._good_size = 0
         self._file: IO[str] | None = None
@@ -113,12 +115,12 @@ class CsvSink:
             self._file = open(self.path, "w", newline="", encoding="utf-8")
         except OSError as exc:
             raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
-        self._append(_csv_text([list(COLUMNS) + (list(WORLD_COLUMNS) if mount is not None else [])]))
+        self._append(_csv_text([list(COLUMNS) + (list(WORLD_COLUMNS) if world_columns else [])]))
 
     def write(self, result: FrameResult) -> None:
         if self._file is None:
             raise SinkError(f"cannot write {self.path}: the CSV sink is closed")
-        rows = frame_rows(result, self.mount)
+        rows = frame_rows(result, self.world_columns)
         if rows:
             self._append(_csv_text(rows))
             self.rows_written += len(rows)
@@ -146,6 +148,9 @@ class CsvSink:
             os.truncate(self.path, self._good_size)
         except OSError:
             pass  # nothing more can be done for a file that cannot be written at all
+
+    def finish(self, end: SurveyEnd) -> None:
+        self.close()
 
     def close(self) -> None:
         file, self._file = self._file, None

@@ -16,13 +16,16 @@ from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 import fieldsize
 from fieldsize.errors import FieldsizeError, SinkError
 from fieldsize.types import FrameResult
+
+if TYPE_CHECKING:
+    from fieldsize.survey_end import SurveyEnd
 
 HASH_CHUNK_BYTES = 1 << 20
 # reported name -> distributions that may provide it (first one installed wins)
@@ -182,8 +185,12 @@ class ManifestWriter:
         self.data["updated_time"] = utc_now()
         write_json_atomically(self.path, self.data)
 
-    def finish(self, stats: dict[str, Any] | None = None, status: str = "complete") -> None:
-        """Record the end: status (one line), end time and the run's statistics. May be called again."""
+    def finish(self, end: SurveyEnd) -> None:
+        """Record the survey's end: its status, end time and statistics. May be called again."""
+        self.end(end.status, end.stats)
+
+    def end(self, status: str, stats: dict[str, Any] | None = None) -> None:
+        """Record the end: status (one line), end time and the run's statistics, if known."""
         self.data["status"] = " ".join(status.split())
         self.data["end_time"] = utc_now()
         if stats is not None:
@@ -200,7 +207,7 @@ class ManifestWriter:
         if self.finished:
             return
         if exc is None:
-            self.finish(status="complete")
+            self.end("complete")
             return
         if isinstance(exc, KeyboardInterrupt):
             status = "interrupted"
@@ -209,6 +216,6 @@ class ManifestWriter:
         else:
             status = f"failed: {type(exc).__name__}: {exc}"
         try:
-            self.finish(status=status)
+            self.end(status)
         except SinkError:
             pass  # the exception already propagating says more about the failure than this one would

@@ -10,12 +10,13 @@ in the colour camera frame (x right, y down, z forward), which is also `world`:
     world/camera/image/depth        DepthImage, raw uint16 units, meter = 1 / depth_scale
     world/camera/image/detections   Boxes2D labelled "#7 tomato 54x61 mm" (track id when tracked, height x width
                                     like the CSV's column order), plus AnyValues height_mm, width_mm, depth_mm,
-                                    confidence, flags and track_id (-1: none) per box
+                                    confidence, flags and track_id (-1: none) per box, and world_x/y/z_mm
+                                    when the survey has a mount (the world frame of fieldsize.world)
     world/fruit                     Points3D fruit centres (metres), radius = width / 2
     sizes/height_mm, sizes/width_mm Scalars: the frame's mean over the detections that have a size
     stats/detections                Scalars: detections in the frame
-    fruits                          AnyValues, static, logged once at the end of a tracked survey: the fused
-                                    fruit table (one entry per fruits.csv row; see `log_fruits`)
+    fruits                          AnyValues, static, logged once at the end of a tracked survey (`finish`):
+                                    the final fruit table (one entry per fruits.csv row; see `log_fruits`)
 
 Per frame on the `frame` sequence timeline and the `time` timeline (the frame's timestamp, as a
 duration in seconds). Every frame is flushed to disk before `write` returns, so a run that stops for
@@ -39,6 +40,7 @@ import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -46,8 +48,11 @@ import pyarrow as pa
 import rerun as rr
 
 from fieldsize.errors import SinkError
-from fieldsize.fusion import Fruit
+from fieldsize.fruit_table import Fruit
 from fieldsize.types import Flag, Frame, FrameResult
+
+if TYPE_CHECKING:
+    from fieldsize.survey_end import SurveyEnd
 
 COLOR = "world/camera/image/color"
 DEPTH = "world/camera/image/depth"
@@ -71,6 +76,13 @@ def box_label(class_name: str, height_mm: float, width_mm: float, track_id: int 
     if np.isfinite(height_mm) and np.isfinite(width_mm):
         return f"{prefix}{class_name} {height_mm:.0f}x{width_mm:.0f} mm"
     return f"{prefix}{class_name} (no size)"
+
+
+def _world_columns(fruits: Sequence[Fruit]) -> dict[str, pa.Array]:
+    if not fruits or any(f.world_center_mm is None for f in fruits):
+        return {}
+    return {f"world_{axis}_mm": pa.array([f.world_center_mm[k] for f in fruits], pa.float64())  # type: ignore[index]
+            for k, axis in enumerate("xyz")}
 
 
 def calibration_json(frame: Frame) -> str:
@@ -238,6 +250,12 @@ class RerunSink:
         self._flush()
         self.frames_written += 1
 
+    def finish(self, end: SurveyEnd) -> None:
+        """The final fruit table (periodic tables are left to fruits.csv), then the footer."""
+        if end.fruits is not None:
+            self.log_fruits(end.fruits.fruits)
+        self.close()
+
     def log_target(
         self,
         points_mm: np.ndarray | None = None,
@@ -284,6 +302,7 @@ class RerunSink:
                 row_x_mm=pa.array([f.row_center_mm[0] for f in fruits], pa.float64()),
                 row_y_mm=pa.array([f.row_center_mm[1] for f in fruits], pa.float64()),
                 row_z_mm=pa.array([f.row_center_mm[2] for f in fruits], pa.float64()),
+                **_world_columns(fruits),
             ),
             static=True,
         )
@@ -333,6 +352,9 @@ class RerunSink:
             box_label(n, h, w, int(t)) for n, h, w, t in zip(names, meas.height_mm, meas.width_mm, track_ids)
         ]
         # An empty frame logs empty batches, which clears the previous frame's boxes and points.
+        world = {}
+        if meas.world_mm is not None:
+            world = {f"world_{axis}_mm": pa.array(meas.world_mm[:, k], pa.float64()) for k, axis in enumerate("xyz")}
         rec.log(
             DETECTIONS,
             rr.Boxes2D(array=det.xyxy, array_format=rr.Box2DFormat.XYXY, labels=labels, class_ids=det.class_id),
@@ -343,6 +365,7 @@ class RerunSink:
                 confidence=pa.array(det.confidence, pa.float64()),
                 flags=pa.array([Flag.describe(int(f)) for f in result.flags], pa.string()),
                 track_id=pa.array(np.asarray(track_ids, np.int64), pa.int64()),
+                **world,
             ),
         )
         located = np.isfinite(meas.center_mm).all(axis=1)

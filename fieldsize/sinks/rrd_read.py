@@ -34,9 +34,11 @@ from fieldsize.sinks.rerun_sink import (
 )
 
 IMAGE_PAYLOADS = ["EncodedImage:blob", "DepthImage:buffer"]
-PER_BOX = ("height_mm", "width_mm", "depth_mm", "confidence", "flags", "track_id")
+WORLD_FIELDS = ("world_x_mm", "world_y_mm", "world_z_mm")  # empty lists in a survey without a mount
+PER_BOX = ("height_mm", "width_mm", "depth_mm", "confidence", "flags", "track_id", *WORLD_FIELDS)
 FRUIT_FIELDS = (
     "fruit_id", "class_name", "sightings", "sized", "height_mm", "width_mm", "flags", "row_x_mm", "row_y_mm", "row_z_mm",
+    *WORLD_FIELDS,
 )
 
 

@@ -1,40 +1,44 @@
-"""Inputs: RealSense recordings and live cameras, and folders of frames from other cameras.
+"""Inputs: RealSense recordings and live cameras, folders of frames from other cameras, and whatever
+source plugins are installed (entry-point group `fieldsize.sources`).
 
-`open_source(spec)` picks the source from what the user typed: "live", a folder, or a recording file.
+`open_source(spec)` opens what the user typed with the first installed source that accepts it (see
+`fieldsize.sources.resolve`). Importing this package imports no source module: the names below are
+loaded when first used, so neither pyrealsense2 nor OpenCV is imported until an input is.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
 
-from fieldsize.errors import SourceError
-from fieldsize.sources.base import Source
-from fieldsize.sources.folder import FolderSource
-from fieldsize.sources.realsense import RECORDING_SUFFIXES, LiveSource, RecordingSource, record_live
+if TYPE_CHECKING:
+    from fieldsize.sources.base import Source, SourcePlugin
+    from fieldsize.sources.folder import FolderSource
+    from fieldsize.sources.realsense import LiveSource, RecordingSource, record_live
+    from fieldsize.sources.resolve import find_source, open_source, resolve_source
 
-ACCEPTED_INPUTS = "a RealSense recording (.db3 or .bag), a folder of frames with camera.yaml, or 'live'"
+_MODULE_OF = {
+    "Source": "fieldsize.sources.base",
+    "SourcePlugin": "fieldsize.sources.base",
+    "FolderSource": "fieldsize.sources.folder",
+    "LiveSource": "fieldsize.sources.realsense",
+    "RecordingSource": "fieldsize.sources.realsense",
+    "record_live": "fieldsize.sources.realsense",
+    "find_source": "fieldsize.sources.resolve",
+    "open_source": "fieldsize.sources.resolve",
+    "resolve_source": "fieldsize.sources.resolve",
+}
 
-__all__ = [
-    "ACCEPTED_INPUTS",
-    "FolderSource",
-    "LiveSource",
-    "RecordingSource",
-    "Source",
-    "open_source",
-    "record_live",
-]
+__all__ = sorted(_MODULE_OF)
 
 
-def open_source(spec: str, **options: Any) -> Source:
-    """The source for `spec`; `options` go to its constructor (e.g. serial=..., fps=... for 'live')."""
-    if spec == "live":
-        return LiveSource(**options)
-    path = Path(spec).expanduser()
-    if not path.exists():
-        raise SourceError(f"input not found: {spec} (expected {ACCEPTED_INPUTS})")
-    if path.is_dir():
-        return FolderSource(path, **options)
-    if path.suffix.lower() in RECORDING_SUFFIXES:
-        return RecordingSource(path, **options)
-    raise SourceError(f"unsupported input '{path.suffix or path.name}': {spec} (expected {ACCEPTED_INPUTS})")
+def __getattr__(name: str) -> Any:
+    if name not in _MODULE_OF:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(_MODULE_OF[name]), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_MODULE_OF))

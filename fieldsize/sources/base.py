@@ -1,12 +1,23 @@
-"""The interface every source implements: a context manager that yields `Frame`s in order."""
+"""The interface every source implements: a context manager that yields `Frame`s in order; and what a
+source class declares to be installable as a plugin (`SourcePlugin`)."""
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
-from fieldsize.types import Frame
+from pydantic import BaseModel, ConfigDict
+
+if TYPE_CHECKING:
+    from fieldsize.types import Frame
+
+
+class SourceOptions(BaseModel):
+    """A source's options, as `open_source(spec, **options)` passes them. Sources without options use this
+    one as it is; unknown options are errors."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class Source:
@@ -18,6 +29,7 @@ class Source:
     """
 
     kind = "source"
+    Config: ClassVar[type[BaseModel]] = SourceOptions
 
     def __init__(self) -> None:
         self.info: dict[str, Any] = {"kind": self.kind}
@@ -46,3 +58,24 @@ class Source:
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.close()
+
+
+@runtime_checkable
+class SourcePlugin(Protocol):
+    """A source class registered in the entry-point group `fieldsize.sources`.
+
+    `open_source(spec)` asks each installed source whether it `accepts(spec)` (a cheap look at the text
+    or the path: no file is opened) and builds the first that does with `from_spec`. `accepts_description`
+    says what it accepts, for the error listing what the installed sources take; `replayable` says whether
+    its input can be played again (a recording can, a live camera cannot).
+    """
+
+    Config: ClassVar[type[BaseModel]]
+    accepts_description: ClassVar[str]
+    replayable: ClassVar[bool]
+
+    @classmethod
+    def accepts(cls, spec: str) -> bool: ...
+
+    @classmethod
+    def from_spec(cls, spec: str, config: BaseModel) -> Source: ...

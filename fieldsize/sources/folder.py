@@ -49,7 +49,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from fieldsize.errors import SourceError
 from fieldsize.geometry import register_depth
 from fieldsize.errors import format_validation_error
-from fieldsize.sources.base import Source
+from fieldsize.sources.base import Source, SourceOptions
 from fieldsize.types import CameraIntrinsics, Extrinsics, Frame
 
 CAMERA_FILE = "camera.yaml"
@@ -208,6 +208,16 @@ class FolderSource(Source):
     """Frames from a folder of colour/depth image pairs described by camera.yaml (see the module doc)."""
 
     kind = "folder"
+    accepts_description = f"a folder of frames with {CAMERA_FILE}"
+    replayable = True
+
+    @classmethod
+    def accepts(cls, spec: str) -> bool:
+        return (Path(spec).expanduser() / CAMERA_FILE).is_file()
+
+    @classmethod
+    def from_spec(cls, spec: str, config: SourceOptions) -> FolderSource:
+        return cls(Path(spec).expanduser())
 
     def __init__(self, path: str | Path) -> None:
         super().__init__()

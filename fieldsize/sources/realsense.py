@@ -19,9 +19,10 @@ from typing import Any
 
 import cv2
 import numpy as np
+from pydantic import Field
 
 from fieldsize.errors import NoCameraError, SourceError
-from fieldsize.sources.base import Source
+from fieldsize.sources.base import Source, SourceOptions
 from fieldsize.types import CameraIntrinsics, Extrinsics, Frame
 
 RECORDING_SUFFIXES = (".db3", ".bag")
@@ -343,6 +344,17 @@ class RecordingSource(Source):
     """
 
     kind = "realsense-recording"
+    accepts_description = "a RealSense recording (.db3 or .bag)"
+    replayable = True
+
+    @classmethod
+    def accepts(cls, spec: str) -> bool:
+        path = Path(spec).expanduser()
+        return path.suffix.lower() in RECORDING_SUFFIXES and path.is_file()
+
+    @classmethod
+    def from_spec(cls, spec: str, config: SourceOptions) -> RecordingSource:
+        return cls(Path(spec).expanduser())
 
     def __init__(self, path: str | Path) -> None:
         super().__init__()
@@ -519,6 +531,23 @@ class LiveSource(Source):
     """
 
     kind = "realsense-live"
+    accepts_description = "'live' for a connected RealSense camera"
+    replayable = False
+
+    class Config(SourceOptions):
+        serial: str | None = Field(None, description="the camera's serial number (default: the only one connected)")
+        width: int = Field(640, gt=0, description="colour and depth width (px)")
+        height: int = Field(480, gt=0, description="colour and depth height (px)")
+        fps: int = Field(30, gt=0, description="frames per second")
+        frames: int | None = Field(None, gt=0, description="stop after this many frames (default: stream until stopped)")
+
+    @classmethod
+    def accepts(cls, spec: str) -> bool:
+        return spec == "live"
+
+    @classmethod
+    def from_spec(cls, spec: str, config: Config) -> LiveSource:
+        return cls(**config.model_dump())
 
     def __init__(
         self, serial: str | None = None, width: int = 640, height: int = 480, fps: int = 30, frames: int | None = None

@@ -8,12 +8,14 @@ another whose box overlaps is not swapped in. Centres of detections cut by the i
 the shape test (often two fruit in one box) are biased, so they neither move a track's 3D state nor
 face the gate. A track is confirmed (reported) after `min_hits`
 sightings and ends after `max_misses` frames in a row without one; a track that is still unconfirmed
-ends at its first miss. The reported tracks are then joined where two are fragments of one fruit
-(fieldsize.tracks.merge_fragments: the later finds the fruit where the earlier left it, in the row frame
-of fieldsize.camera_motion, soon after, at its size).
+ends at its first miss. The fruit stage then has the reported tracks joined where two are fragments of
+one fruit (`join`, with fieldsize_builtin.trackers._fragments: the later finds the fruit where the
+earlier left it, in the row frame of the camera path the fruit stage estimated, soon after, at its size).
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 from dataclasses import dataclass, field
 
@@ -21,11 +23,14 @@ import numpy as np
 from pydantic import Field
 from scipy.optimize import linear_sum_assignment
 
-from fieldsize.camera_motion import estimate_camera_path
 from fieldsize.geometry import box_iou
 from fieldsize.protocols import PluginConfig
-from fieldsize.tracks import UNRELIABLE_CENTRE, MergeRule, Sighting, Track, merge_fragments, sightings
+from fieldsize.tracks import UNRELIABLE_CENTRE, Sighting, Track, sightings
 from fieldsize.types import FrameResult
+from fieldsize_builtin.trackers._fragments import MergeRule, merge_fragments
+
+if TYPE_CHECKING:
+    from fieldsize.camera_motion import CameraPath
 
 _REFUSED = 1e6
 
@@ -192,13 +197,15 @@ class Iou3dTracker:
 
     def tracks(self) -> list[Track]:
         confirmed = [s.track for s in self._active if s.hits >= self.config.min_hits]
-        found = sorted(self._ended + confirmed, key=lambda t: t.track_id)
+        return sorted(self._ended + confirmed, key=lambda t: t.track_id)
+
+    def join(self, tracks: list[Track], path: CameraPath) -> list[Track]:
         if not self.config.merge_fragments:
-            return found
+            return tracks
         c = self.config
         rule = MergeRule(c.merge_max_gap, c.merge_max_overlap, c.merge_gate_mm, c.merge_size_tolerance, c.merge_window,
                          c.merge_max_gap_cut, c.merge_concurrent_gate)
-        return merge_fragments(found, rule, estimate_camera_path(found))
+        return merge_fragments(tracks, rule, path)
 
     def finish(self) -> list[Track]:
         found = self.tracks()

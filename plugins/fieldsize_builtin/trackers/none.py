@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from pydantic import Field
 
 from fieldsize.protocols import PluginConfig
 from fieldsize.tracks import Track, sightings
 from fieldsize.types import FrameResult
+
+if TYPE_CHECKING:
+    from fieldsize.camera_motion import CameraPath
 
 
 class NoTracking:
@@ -29,3 +34,6 @@ class NoTracking:
 
     def finish(self) -> list[Track]:
         return list(self._tracks)
+
+    def join(self, tracks: list[Track], path: CameraPath) -> list[Track]:
+        return tracks

@@ -1,0 +1,70 @@
+"""The fruit stage: tracking and its end, from track ids on every frame to the fused fruit table.
+
+Every frame, the tracker gives each detection its track id. Now and then during the survey, and once at
+its end, the tracks become the fruit table in three steps that share one camera path:
+
+1. the camera's path along the row is estimated once, from all tracks so far (fieldsize.camera_motion);
+2. the tracker joins the fragments of one fruit's track in that path's row frame (`Tracker.join`);
+3. each joined track is fused into one fruit, positioned in the same row frame (fieldsize.fusion).
+
+The periodic tables are spaced out so that making them costs at most MAX_TABLE_SHARE of a long survey's
+time (each one re-fuses every track so far, so it grows with the survey).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+from fieldsize.camera_motion import CameraPath, estimate_camera_path
+from fieldsize.fruit_table import FruitTable
+from fieldsize.fusion import fuse_all
+from fieldsize.fusion_options import FusionOptions
+from fieldsize.protocols import Tracker
+from fieldsize.types import FrameResult
+
+MAX_TABLE_SHARE = 0.1
+
+
+class FruitStage:
+    def __init__(self, tracker: Tracker, options: FusionOptions, world: bool = False) -> None:
+        self.tracker = tracker
+        self.options = options
+        self.world = world  # the measurements carry world positions (the survey has a mount)
+        self.frames = 0
+        self.path_solves = 0  # camera paths estimated so far: one per table
+        self.last_path: CameraPath | None = None
+        self._final: FruitTable | None = None
+        self._next_table = options.rewrite_every
+        self._last_table = (0, time.perf_counter())  # frame count and time when the last table was made
+
+    def track(self, result: FrameResult) -> FrameResult:
+        """The frame with its detections' track ids, and the fruit table when one is due after it."""
+        if self._final is not None:
+            raise RuntimeError("the fruit stage has ended: no more frames can be tracked")
+        ids = self.tracker.update(result)
+        self.frames += 1
+        result = replace(result, detections=replace(result.detections, track_id=ids))
+        if self.frames < self._next_table:
+            return result
+        started = time.perf_counter()
+        table = self._table(self.tracker.tracks(), final=False)
+        took = time.perf_counter() - started
+        frames, since = self._last_table
+        frames_per_second = (self.frames - frames) / max(started - since, 1e-9)
+        spacing = max(self.options.rewrite_every, int(took / MAX_TABLE_SHARE * frames_per_second))
+        self._next_table, self._last_table = self.frames + spacing, (self.frames, time.perf_counter())
+        return replace(result, fruits=table)
+
+    def finish(self) -> FruitTable:
+        """End every track and give the final fruit table (the same table when asked again)."""
+        if self._final is None:
+            self._final = self._table(self.tracker.finish(), final=True)
+        return self._final
+
+    def _table(self, tracks: list, final: bool) -> FruitTable:
+        path = estimate_camera_path(tracks)
+        self.path_solves += 1
+        self.last_path = path
+        fruits = fuse_all(self.tracker.join(tracks, path), self.options, path)
+        return FruitTable(tuple(fruits), self.frames, final, self.world)

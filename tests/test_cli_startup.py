@@ -1,0 +1,29 @@
+"""`fieldsize --help` and `--version` start without the heavy stack: the command modules import it in
+their bodies. A behavioural check on what is imported, not a timing."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+HEAVY = ("cv2", "scipy", "rerun", "pyrealsense2", "onnxruntime", "sklearn", "matplotlib")
+
+
+def imported_modules(code: str) -> set[str]:
+    result = subprocess.run([sys.executable, "-X", "importtime", "-c", code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    # stderr lines: "import time: SELF | CUMULATIVE | <indent>module"
+    return {line.rsplit("|", 1)[1].strip() for line in result.stderr.splitlines() if line.startswith("import time:")}
+
+
+def test_importing_the_cli_loads_no_heavy_module():
+    modules = imported_modules("import fieldsize.cli.app")
+    assert "fieldsize.cli.app" in modules
+    loaded = sorted(m for m in modules if m.split(".")[0] in HEAVY)
+    assert not loaded, f"importing fieldsize.cli.app loads {loaded}"
+
+
+def test_the_default_profile_name_needs_no_heavy_module():
+    modules = imported_modules("from fieldsize.profile_files import DEFAULT_PROFILE, available; available()")
+    assert not [m for m in modules if m.split(".")[0] in HEAVY + ("numpy", "pydantic", "yaml")]
