@@ -21,6 +21,7 @@ from fieldsize.fruit_table import FruitTable
 from fieldsize.fusion import fuse_all
 from fieldsize.fusion_options import FusionOptions
 from fieldsize.protocols import Tracker
+from fieldsize.tracks import Track
 from fieldsize.types import FrameResult
 
 MAX_TABLE_SHARE = 0.1
@@ -32,7 +33,9 @@ class FruitStage:
         self.options = options
         self.world = world  # the measurements carry world positions (the survey has a mount)
         self.frames = 0
+        self.tables = 0  # fruit tables made so far, the final one included
         self.path_solves = 0  # camera paths estimated so far: one per table
+        self.table_ms = 0.0  # time spent making tables
         self.last_path: CameraPath | None = None
         self._final: FruitTable | None = None
         self._next_table = options.rewrite_every
@@ -62,9 +65,12 @@ class FruitStage:
             self._final = self._table(self.tracker.finish(), final=True)
         return self._final
 
-    def _table(self, tracks: list, final: bool) -> FruitTable:
+    def _table(self, tracks: list[Track], final: bool) -> FruitTable:
+        started = time.perf_counter()
         path = estimate_camera_path(tracks)
         self.path_solves += 1
         self.last_path = path
         fruits = fuse_all(self.tracker.join(tracks, path), self.options, path)
+        self.tables += 1
+        self.table_ms += (time.perf_counter() - started) * 1e3
         return FruitTable(tuple(fruits), self.frames, final, self.world)

@@ -39,6 +39,9 @@ class SurveyStats:
     wall_s: float = 0.0
     fruits: int | None = None  # fused tracks, when the survey tracks fruit
     fruits_sized: int | None = None
+    fruit_tables: int | None = None  # fruit tables the fruit stage made (periodic and final)
+    camera_paths: int | None = None  # camera paths it estimated for them
+    fruit_table_ms: float | None = None  # time it spent on them, in all
 
     def add(self, result: FrameResult) -> None:
         self.frames += 1
@@ -85,6 +88,9 @@ class SurveyStats:
             "mass_g": stats(self.masses_g) if self.masses_g else None,
             "fruits": self.fruits,
             "fruits_sized": self.fruits_sized,
+            "fruit_tables": self.fruit_tables,
+            "camera_paths": self.camera_paths,
+            "fruit_table_ms": None if self.fruit_table_ms is None else round(self.fruit_table_ms, 2),
             "classes": self.classes,
             "flags": self.flags,
             "frames_per_s": None if math.isnan(self.fps) else round(self.fps, 2),

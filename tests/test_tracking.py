@@ -239,7 +239,7 @@ def test_detections_carry_track_ids_and_the_manifest_the_fruit_count(tracked_row
     assert fruit_ids <= {r["track_id"] for r in rows}
     manifest = json.loads(outputs.manifest.read_text())
     assert manifest["stats"]["fruits"] == len(fruit_ids) and manifest["plugins"]["tracker"]["name"] == "iou-3d"
-    assert stats.ms_per_frame()["track"] > 0.0  # the tracker's time is counted (how fast: `fieldsize bench`)
+    assert stats.ms_per_frame()["track"] > 0.0  # the tracker's time is counted (how fast: `fieldsize bench speed`)
 
 
 def moving_track(track_id: int, frames: range, x0: float, size: float = 60.0, flags: int = 0) -> Track:
@@ -322,6 +322,7 @@ def test_the_tracker_reports_a_fruit_lost_for_longer_than_max_misses_once():
     assert fruit.sightings == 20 and fruit.track_ids == (0, 1)
 
 
+@pytest.mark.slow
 def test_counting_benchmark_accounts_for_every_fused_fruit():
     from fieldsize.bench.counting import count_row, markdown
 
@@ -407,12 +408,13 @@ def test_one_trusted_centre_is_too_little_to_refuse_a_join():
 class SpyTracker:
     """Reports one track per frame seen; records what the fruit stage asks of it."""
 
-    def __init__(self, seconds: float = 0.0, now: list[float] | None = None) -> None:
-        self.seconds, self.now, self.calls, self.joined_with = seconds, now, 0, []
+    def __init__(self, seconds: float = 0.0, now: list[float] | None = None, keep: bool = True) -> None:
+        self.seconds, self.now, self.keep, self.calls, self.joined_with = seconds, now, keep, 0, []
         self._tracks: list[Track] = []
 
     def update(self, result):
-        self._tracks.append(Track(len(self._tracks), [sighting(result.frame.index, z=600.0)]))
+        if self.keep:
+            self._tracks.append(Track(len(self._tracks), [sighting(result.frame.index, z=600.0)]))
         return np.full(len(result), -1)
 
     def tracks(self):
@@ -436,7 +438,7 @@ def test_fruit_tables_are_spaced_out_when_they_grow_slow(monkeypatch):
     monkeypatch.setattr(fruit_stage.time, "perf_counter", lambda: now[0])
 
     def run(seconds: float) -> int:
-        spy = SpyTracker(seconds, now)
+        spy = SpyTracker(seconds, now, keep=False)  # the time a table takes is faked: it needs no tracks
         stage = FruitStage(spy, FusionOptions(rewrite_every=10))
         for k in range(1000):
             now[0] += 0.01  # 100 frames per second

@@ -48,7 +48,13 @@ class SpeedResult:
             lines.append(f"| {stage} | {per[stage]:.2f} | {100 * per[stage] / total:.0f}% |")
         lines.append(f"| all stages | {total:.2f} | 100% |")
         lines.append("")
-        lines.append("decode and align are pyrealsense2 playback and `rs.align`; log is the CSV, Rerun and manifest sinks.")
+        lines.append("decode and align are pyrealsense2 playback and `rs.align`; track is the fruit stage (the tracker, "
+                     "and the periodic fruit tables); log is the CSV, fruits, Rerun and manifest sinks.")
+        if self.stats.fruit_tables:
+            s = self.stats
+            lines.append("")
+            lines.append(f"Fruit tables: {s.fruit_tables} ({s.fruits} fruit in the last), {s.camera_paths} camera paths "
+                         f"estimated for them, {s.fruit_table_ms / s.fruit_tables:.1f} ms per table.")
         return "\n".join(lines) + "\n"
 
 
