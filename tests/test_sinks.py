@@ -295,7 +295,8 @@ def test_rrd_survives_a_killed_process(tmp_path: Path) -> None:
 def test_ctrl_c_mid_run_leaves_valid_files(tmp_path: Path) -> None:
     """SIGINT lands wherever the loop happens to be; the with-blocks still close both files."""
     script = f"""
-        import json, os, signal, sys, threading
+        import faulthandler, json, os, signal, sys, threading
+        faulthandler.dump_traceback_later(100)  # where it hangs, should it ever hang
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_sinks import make_result
         from fieldsize.sinks import CsvSink, RerunSink
@@ -310,7 +311,7 @@ def test_ctrl_c_mid_run_leaves_valid_files(tmp_path: Path) -> None:
             print(json.dumps([csv_sink.rows_written, rrd.frames_written]))
     """
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr.decode()[-2000:]
+    assert proc.returncode == 0, proc.stderr.decode()[-4000:]
     rows_written, frames_written = json.loads(proc.stdout.decode().strip().splitlines()[-1])
     assert frames_written > 4
     rows = read_detections_csv(tmp_path / "d.csv")

@@ -159,7 +159,7 @@ def markdown(results: list[CountResult], frames: int, profile_name: str, command
         "the count are fused fruit on truth fruit seen too little to be called detectable (real fruit, partly "
         "hidden or at the start or end of the row).", "",
         "| seed | truth fruit | detectable | counted | sized | found | missed | duplicates | unmatched | count error | "
-        "size RMSE per detection | size RMSE fused | 95% interval coverage | track ms/frame |",
+        "size RMSE per detection | size RMSE fused | 95% interval coverage | fruit stage ms/frame |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in results:
