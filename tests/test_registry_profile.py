@@ -120,3 +120,56 @@ def test_profiles_found_by_name_and_path(tmp_path):
         profile.load("nope")
     with pytest.raises(ConfigError, match="profile file not found"):
         profile.load(str(tmp_path / "missing.yaml"))
+
+
+def _fake_distribution(folder, name: str, entry_points: str) -> None:
+    dist = folder / f"{name.replace('-', '_')}-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text(entry_points)
+
+
+def test_a_name_two_packages_register_is_reported_and_chosen_the_same_way_every_time(tmp_path, monkeypatch, caplog):
+    (tmp_path / "clashing_samplers.py").write_text(textwrap.dedent(
+        """
+        from pydantic import BaseModel
+
+        class Impostor:
+            Config = BaseModel
+
+            def __init__(self, config):
+                pass
+
+            def sample(self, frame, detections):
+                raise AssertionError("the built-in bbox-median must win")
+        """
+    ))
+    # both third-party packages claim the built-in name, and one more name between themselves
+    _fake_distribution(tmp_path, "zeta-samplers", "[fieldsize.samplers]\nbbox-median = clashing_samplers:Impostor\n"
+                       "shared = clashing_samplers:Impostor\n")
+    _fake_distribution(tmp_path, "alpha-samplers", "[fieldsize.samplers]\nbbox-median = clashing_samplers:Impostor\n"
+                       "shared = clashing_samplers:Impostor\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    clashes = {c.name: c for c in registry.clashes("samplers")}
+    assert set(clashes) == {"bbox-median", "shared"}
+    assert clashes["bbox-median"].chosen.startswith("fieldsize (fieldsize_builtin.")
+    assert [i.split()[0] for i in clashes["bbox-median"].ignored] == ["alpha-samplers", "zeta-samplers"]
+    assert clashes["shared"].chosen.startswith("alpha-samplers")
+    assert "is registered by more than one package" in str(clashes["shared"])
+    with caplog.at_level("WARNING", logger="fieldsize"):
+        info = registry.load_class("samplers", "bbox-median")
+    assert info.distribution == "fieldsize" and "bbox-median" in caplog.text
+    assert registry.load_class("samplers", "shared").distribution == "alpha-samplers"
+    sys.modules.pop("clashing_samplers", None)
+
+
+def test_plugins_list_names_a_clash(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from fieldsize.cli.app import app
+
+    _fake_distribution(tmp_path, "other-trackers", "[fieldsize.trackers]\nnone = fieldsize_builtin.trackers.none:NoTracking\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    result = CliRunner().invoke(app, ["plugins", "list"], env={"COLUMNS": "300"})
+    assert result.exit_code == 0
+    assert "name clash" in result.output and "other-trackers" in result.output
