@@ -239,7 +239,8 @@ def test_detections_carry_track_ids_and_the_manifest_the_fruit_count(tracked_row
     assert fruit_ids <= {r["track_id"] for r in rows}
     manifest = json.loads(outputs.manifest.read_text())
     assert manifest["stats"]["fruits"] == len(fruit_ids) and manifest["plugins"]["tracker"]["name"] == "iou-3d"
-    assert stats.ms_per_frame()["track"] > 0.0  # the tracker's time is counted (how fast: `fieldsize bench speed`)
+    # the fruit stage's time is counted, as every stage's (how fast: `fieldsize bench speed`)
+    assert stats.stage_ms["track"] > 0.0 and manifest["stats"]["fruit_tables"] == manifest["stats"]["camera_paths"]
 
 
 def moving_track(track_id: int, frames: range, x0: float, size: float = 60.0, flags: int = 0) -> Track:

@@ -8,26 +8,29 @@ load Rerun.
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import Any
+from typing import TYPE_CHECKING
+
+from fieldsize.lazy import lazy_names
+
+if TYPE_CHECKING:
+    from fieldsize.sinks.csv_sink import CsvSink, read_detections_csv
+    from fieldsize.sinks.fruits_csv import FruitRow, FruitsSink, read_fruits_csv
+    from fieldsize.sinks.manifest import ManifestWriter
+    from fieldsize.sinks.rerun_sink import RerunSink
+    from fieldsize.sinks.rrd_read import RecordedFrame, read_frame, read_rrd_summary
 
 _HOMES = {
-    "CsvSink": "csv_sink",
-    "read_detections_csv": "csv_sink",
-    "FruitsSink": "fruits_csv",
-    "FruitRow": "fruits_csv",
-    "read_fruits_csv": "fruits_csv",
-    "ManifestWriter": "manifest",
-    "RerunSink": "rerun_sink",
-    "RecordedFrame": "rrd_read",
-    "read_frame": "rrd_read",
-    "read_rrd_summary": "rrd_read",
+    "CsvSink": "fieldsize.sinks.csv_sink",
+    "read_detections_csv": "fieldsize.sinks.csv_sink",
+    "FruitsSink": "fieldsize.sinks.fruits_csv",
+    "FruitRow": "fieldsize.sinks.fruits_csv",
+    "read_fruits_csv": "fieldsize.sinks.fruits_csv",
+    "ManifestWriter": "fieldsize.sinks.manifest",
+    "RerunSink": "fieldsize.sinks.rerun_sink",
+    "RecordedFrame": "fieldsize.sinks.rrd_read",
+    "read_frame": "fieldsize.sinks.rrd_read",
+    "read_rrd_summary": "fieldsize.sinks.rrd_read",
 }
 
 __all__ = sorted(_HOMES)
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _HOMES:
-        raise AttributeError(f"module 'fieldsize.sinks' has no attribute '{name}'")
-    return getattr(import_module(f"fieldsize.sinks.{_HOMES[name]}"), name)
+__getattr__, __dir__ = lazy_names(__name__, _HOMES)
