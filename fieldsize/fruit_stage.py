@@ -5,7 +5,8 @@ its end, the tracks become the fruit table in three steps that share one camera 
 
 1. the camera's path along the row is estimated once, from all tracks so far (fieldsize.camera_motion);
 2. the tracker joins the fragments of one fruit's track in that path's row frame (`Tracker.join`);
-3. each joined track is fused into one fruit, positioned in the same row frame (fieldsize.fusion).
+3. each joined track is fused into one fruit, positioned in the same row frame (fieldsize.fusion);
+   a track whose sightings the depth check found not to be fruit is left out, and counted apart.
 
 The periodic tables are spaced out so that making them costs at most MAX_TABLE_SHARE of a long survey's
 time (each one re-fuses every track so far, so it grows with the survey).
@@ -18,7 +19,7 @@ from dataclasses import replace
 
 from fieldsize.camera_motion import CameraPath, estimate_camera_path
 from fieldsize.fruit_table import FruitTable
-from fieldsize.fusion import fuse_all
+from fieldsize.fusion import fuse_all, is_fruit
 from fieldsize.fusion_options import FusionOptions
 from fieldsize.protocols import Tracker
 from fieldsize.tracks import Track
@@ -70,7 +71,9 @@ class FruitStage:
         path = estimate_camera_path(tracks)
         self.path_solves += 1
         self.last_path = path
-        fruits = fuse_all(self.tracker.join(tracks, path), self.options, path)
+        joined = self.tracker.join(tracks, path)
+        fruit = [t for t in joined if is_fruit(t)]
+        fruits = fuse_all(fruit, self.options, path)
         self.tables += 1
         self.table_ms += (time.perf_counter() - started) * 1e3
-        return FruitTable(tuple(fruits), self.frames, final, self.world)
+        return FruitTable(tuple(fruits), self.frames, final, self.world, not_fruit=len(joined) - len(fruit))

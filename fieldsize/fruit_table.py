@@ -35,6 +35,7 @@ class FruitTable:
     frames: int
     final: bool
     world: bool = False
+    not_fruit: int = 0  # tracks left out: the depth check found their sightings not to be fruit
 
     def __len__(self) -> int:
         return len(self.fruits)

@@ -33,7 +33,19 @@ from fieldsize.types import Flag
 
 NOT_FOR_SIZE = (
     Flag.EDGE_CUT | Flag.SHAPE_REJECTED | Flag.NO_DEPTH | Flag.OUT_OF_RANGE | Flag.SIZE_FALLBACK | Flag.PARTIAL
+    | Flag.NOT_FRUIT
 )
+
+
+def is_fruit(track: Track) -> bool:
+    """False for a track the depth check rejected: at least half of the sightings it could judge were not
+    fruit (a background blob may pass now and then in the noise; a real fruit fails now and then when
+    leaves hide its outline, but not most of the time)."""
+    flags = np.array([s.flags for s in track.sightings], dtype=np.int64)
+    judged = (flags & int(Flag.DEPTH_UNCHECKED)) == 0
+    if not judged.any():
+        return True
+    return bool(np.mean((flags[judged] & int(Flag.NOT_FRUIT)) != 0) < 0.5)
 HUBER_K = 1.345
 MAX_RHO = 0.8  # beyond this the lag-1 estimate from one short track says more about its drift than its noise
 
@@ -127,8 +139,10 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
     centers = np.array([x.center_mm for x in s])
     used = weights > 0
     # When most of the views that could size the fruit see only part of it, the rest most likely do too.
-    could_size = (flags & int(NOT_FOR_SIZE & ~Flag.PARTIAL)) == 0
-    partial = could_size.any() and np.mean((flags[could_size] & int(Flag.PARTIAL)) != 0) >= 0.5
+    # A view of a fruit's track that the depth check rejected saw a patch of its surface: a partial view too.
+    in_part = int(Flag.PARTIAL | Flag.NOT_FRUIT)
+    could_size = (flags & int(NOT_FOR_SIZE & ~in_part)) == 0
+    partial = could_size.any() and np.mean((flags[could_size] & in_part) != 0) >= 0.5
     sized = int(used.sum()) >= options.min_sightings and not partial
     position_weights = weights if used.any() else np.isfinite(centers).all(axis=1).astype(float)
     center = tuple(huber_mean(centers[:, k], position_weights) for k in range(3))

@@ -14,6 +14,7 @@ import numpy as np
 from fieldsize.types import Flag, Frame, FrameResult
 
 if TYPE_CHECKING:
+    from fieldsize.depth_check import DepthCheck
     from fieldsize.fruit_stage import FruitStage
     from fieldsize.mass import MassModel
     from fieldsize.protocols import Detector, Sampler, Sink, Sizer
@@ -29,6 +30,7 @@ class SurveyStats:
     frames: int = 0
     empty_depth_frames: int = 0  # frames whose depth image holds no valid pixel at all
     detections: int = 0
+    not_fruit: int = 0  # detections the depth check found not to be fruit (never sized into the summary)
     sized: int = 0
     heights_mm: list[float] = field(default_factory=list)
     widths_mm: list[float] = field(default_factory=list)
@@ -39,6 +41,7 @@ class SurveyStats:
     wall_s: float = 0.0
     fruits: int | None = None  # fused tracks, when the survey tracks fruit
     fruits_sized: int | None = None
+    tracks_not_fruit: int | None = None  # tracks left out of the fruit table: their sightings were not fruit
     fruit_tables: int | None = None  # fruit tables the fruit stage made (periodic and final)
     camera_paths: int | None = None  # camera paths it estimated for them
     fruit_table_ms: float | None = None  # time it spent on them, in all
@@ -49,7 +52,9 @@ class SurveyStats:
             self.empty_depth_frames += 1
         self.detections += len(result)
         m = result.measurements
-        ok = np.isfinite(m.height_mm) & np.isfinite(m.width_mm)
+        not_fruit = (result.flags & int(Flag.NOT_FRUIT)) != 0
+        self.not_fruit += int(not_fruit.sum())
+        ok = np.isfinite(m.height_mm) & np.isfinite(m.width_mm) & ~not_fruit
         self.sized += int(ok.sum())
         self.heights_mm.extend(m.height_mm[ok].tolist())
         self.widths_mm.extend(m.width_mm[ok].tolist())
@@ -82,12 +87,14 @@ class SurveyStats:
             "frames": self.frames,
             "empty_depth_frames": self.empty_depth_frames,
             "detections": self.detections,
+            "not_fruit": self.not_fruit,
             "sized": self.sized,
             "height_mm": stats(self.heights_mm),
             "width_mm": stats(self.widths_mm),
             "mass_g": stats(self.masses_g) if self.masses_g else None,
             "fruits": self.fruits,
             "fruits_sized": self.fruits_sized,
+            "tracks_not_fruit": self.tracks_not_fruit,
             "fruit_tables": self.fruit_tables,
             "camera_paths": self.camera_paths,
             "fruit_table_ms": None if self.fruit_table_ms is None else round(self.fruit_table_ms, 2),
@@ -100,13 +107,15 @@ class SurveyStats:
 
 @dataclass(frozen=True)
 class Measuring:
-    """The per-frame chain: detect, sample depth, size, then the optional mass model and world frame."""
+    """The per-frame chain: detect, sample depth, size, then the optional depth check (is it a fruit at
+    all?), mass model and world frame."""
 
     detector: Detector
     sampler: Sampler
     sizer: Sizer
     mass: MassModel | None = None
     world: WorldFrame | None = None
+    depth_check: DepthCheck | None = None
 
     def measure(self, frame: Frame, timings: dict[str, float]) -> FrameResult:
         t0 = time.perf_counter()
@@ -115,6 +124,8 @@ class Measuring:
         samples = self.sampler.sample(frame, detections)
         t2 = time.perf_counter()
         measurements = self.sizer.size(frame, detections, samples)
+        if self.depth_check is not None:
+            measurements = self.depth_check.apply(frame, detections, measurements)
         if self.mass is not None:
             measurements = self.mass.apply(measurements)
         if self.world is not None:

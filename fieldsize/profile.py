@@ -16,6 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from fieldsize import registry
 from fieldsize.calibrate.gate import CalibrationGate
 from fieldsize.errors import ConfigError, PluginError, format_validation_error
+from fieldsize.depth_check_options import DepthCheckOptions
 from fieldsize.fusion_options import FusionOptions
 from fieldsize.mass import MassModel
 from fieldsize.profile_files import (  # re-exported: callers look a profile up here
@@ -88,6 +89,11 @@ class Profile(BaseModel):
         None, description="Tracker that follows fruit across frames (adds track_id and fruits.csv); none: no tracking."
     )
     fusion: FusionOptions = Field(default_factory=FusionOptions, description="How a track's sightings become one fruit.")
+    depth_check: DepthCheckOptions = Field(
+        default_factory=DepthCheckOptions,
+        description="Whether each detection is a fruit at all, from depth: a body in front of its surroundings, "
+        "within the working distance, of a plausible size.",
+    )
     grades: dict[str, GradeScheme] = Field(
         default_factory=dict, description="Named size-class schemes for `fieldsize export`; the first is the default."
     )

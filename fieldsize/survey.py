@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 
 from fieldsize import profile as profiles
 from fieldsize.calibrate.gate import GateResult, check_gate, corrected_frames
+from fieldsize.depth_check import DepthCheck
 from fieldsize.errors import FieldsizeError, SinkError, SourceError
 from fieldsize.fruit_stage import FruitStage
 from fieldsize.pipeline import Measuring, SurveyStats, run
@@ -113,7 +114,8 @@ def survey(
                 logging.getLogger("fieldsize").warning("warning: %s", warning)
     mount = calibration.mount if calibration else None
     world = WorldFrame(mount) if mount is not None else None
-    measuring = Measuring(detector, sampler, sizer, prof.mass, world)
+    depth_check = DepthCheck(prof.depth_check) if prof.depth_check.enabled else None
+    measuring = Measuring(detector, sampler, sizer, prof.mass, world, depth_check)
     fruit_stage = FruitStage(tracker, prof.fusion, world=world is not None) if tracker is not None else None
     stats = SurveyStats()
     with open_source(input_spec) as source:

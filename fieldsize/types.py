@@ -29,6 +29,12 @@ class Flag(enum.IntFlag):
     SIZE_FALLBACK = enum.auto()  # the sizer could not use its method and fell back to the box
     OCCLUDED = enum.auto()  # the fruit looks partly hidden
     PARTIAL = enum.auto()  # too little of the outline seen to complete it: the size is of the visible part only
+    # the depth check (fieldsize.depth_check): not a fruit, and why; or not enough depth to tell
+    NOT_FRUIT = enum.auto()  # failed the depth check: never sizes a fruit
+    FLAT = enum.auto()  # no depth step back along its outline: a patch of a surface, not a body in front of it
+    OUT_OF_WORKING_DISTANCE = enum.auto()  # its front lies outside the profile's working distance
+    IMPLAUSIBLE_SIZE = enum.auto()  # its metric size lies outside the profile's range for the fruit
+    DEPTH_UNCHECKED = enum.auto()  # too little depth inside or around it to check it
 
     @classmethod
     def describe(cls, value: int) -> str:
@@ -155,6 +161,7 @@ class Frame:
     intrinsics: CameraIntrinsics  # of the colour camera, which depth is aligned to
     depth_intrinsics: CameraIntrinsics | None = None  # of the depth camera before alignment
     depth_to_color: Extrinsics | None = None
+    name: str | None = None  # the image file's stem where frames come from files (labels match it); else None
 
     def __post_init__(self) -> None:
         h, w = self.intrinsics.height, self.intrinsics.width

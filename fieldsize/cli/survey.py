@@ -49,8 +49,12 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
     table.add_row("frames", str(stats.frames))
     table.add_row("detections", str(stats.detections))
     table.add_row("sized", str(stats.sized))
+    if stats.not_fruit:
+        table.add_row("not fruit (depth check), not sized", str(stats.not_fruit))
     if stats.fruits is not None:
         table.add_row("fruit counted / sized", f"{stats.fruits} / {stats.fruits_sized}")
+    if stats.tracks_not_fruit:
+        table.add_row("tracks left out: not fruit", str(stats.tracks_not_fruit))
     for label, values in (("height mm", stats.heights_mm), ("width mm", stats.widths_mm)):
         if values:
             a = np.asarray(values)

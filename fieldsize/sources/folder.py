@@ -295,6 +295,7 @@ class FolderSource(Source):
             intrinsics=self.color_intrinsics,
             depth_intrinsics=self.depth_intrinsics,
             depth_to_color=self.depth_to_color,
+            name=color_path.stem,
         )
 
     def frames(self) -> Iterator[Frame]:

@@ -1,0 +1,134 @@
+"""The depth check: is each detection a fruit, whatever the detector said? From geometry, not colour.
+
+A fruit is a convex body hanging in front of what is behind it, so along its outline the depth steps
+back: beyond the rim of a sphere of radius r the view passes at least about r behind its front, onto
+whatever is behind (leaves, a wall, the sky gives no depth). A fruit-coloured patch of soil, bark or a
+wall has the same depth inside its outline as just outside it. So a detection is a fruit when
+
+- along enough of its outline (`min_behind_share` of the angular sectors that have depth on both sides),
+  what lies just outside is farther than what lies just inside, by more than the depth noise allows
+  (k sigma_z, with the stereo model sigma_z = z^2 * subpixel / (f * B)) and by more than a quarter of its
+  own radius (`flat` otherwise). Comparing the two sides of the outline, sector by sector, makes a
+  tilted plane flat however steep its tilt; leaves in front of part of the outline only step forward;
+- its front surface lies within the profile's working distance (`out_of_working_distance`);
+- its metric size lies within the profile's plausible range for the fruit (`implausible_size`).
+
+A detection that fails is flagged `not_fruit` with its reason; it stays in detections.csv but never
+sizes a fruit. Where there is too little depth inside or around it to judge, it is flagged
+`depth_unchecked` and is neither passed nor failed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from fieldsize.depth_check_options import DepthCheckOptions
+from fieldsize.types import Detections, Flag, Frame, Measurements
+
+FRONT_PERCENTILE = 25  # of the interior's depth: the fruit's front half, robust to background in the box
+RADIUS_SHARE = 0.25  # the step must exceed this share of the fruit's radius (a sphere steps back ~ r)
+MIN_PIXELS = 12  # fewer valid depth pixels inside: not enough to judge
+SECTORS = 16  # angular sectors of the outline, each judged on its own
+MIN_SECTORS = 4  # fewer sectors with depth on both sides of the outline: not enough to judge
+MIN_SECTOR_PIXELS = 3
+BAND_GAP_PX = 2.0  # the bands start this far off the outline (mixed pixels, edge fattening)
+BAND_SHARE = 0.15  # band width, as a share of the region's radius (at least 3 px)
+
+
+class DepthCheck:
+    def __init__(self, options: DepthCheckOptions) -> None:
+        self.options = options
+
+    def apply(self, frame: Frame, detections: Detections, measurements: Measurements) -> Measurements:
+        """The measurements with each detection's verdict added to its flags."""
+        if not len(detections):
+            return measurements
+        flags = measurements.flags.copy()
+        for i in range(len(detections)):
+            flags[i] |= int(self.verdict(frame, detections, measurements, i))
+        return replace(measurements, flags=flags)
+
+    def verdict(self, frame: Frame, detections: Detections, measurements: Measurements, i: int) -> Flag:
+        o = self.options
+        region, window = _region(frame.shape, detections, i)
+        depth = frame.depth_mm(window)
+        inside = depth[region.astype(bool) & (depth > 0)]
+        if inside.size < MIN_PIXELS:
+            return Flag.DEPTH_UNCHECKED
+        front = float(np.percentile(inside, FRONT_PERCENTILE))
+        if not o.distance_mm[0] <= front <= o.distance_mm[1]:
+            return Flag.NOT_FRUIT | Flag.OUT_OF_WORKING_DISTANCE
+        size = _size_mm(detections, measurements, i, front, frame.intrinsics.fx)
+        if o.size_mm is not None and np.isfinite(size) and not o.size_mm[0] <= size <= o.size_mm[1]:
+            return Flag.NOT_FRUIT | Flag.IMPLAUSIBLE_SIZE
+        steps = _outline_steps(region, depth)
+        if steps.size < MIN_SECTORS:
+            return Flag.DEPTH_UNCHECKED
+        fx = (frame.depth_intrinsics or frame.intrinsics).fx
+        sigma = front**2 * o.subpixel / (fx * o.baseline_mm)
+        radius = size / 2 if np.isfinite(size) else 0.0
+        step = max(o.noise_sigmas * sigma, RADIUS_SHARE * radius)
+        behind = float(np.mean(steps > step))
+        return Flag.NONE if behind >= o.min_behind_share else Flag.NOT_FRUIT | Flag.FLAT
+
+
+def _region(shape: tuple[int, int], detections: Detections, i: int) -> tuple[np.ndarray, tuple[slice, slice]]:
+    """The detection's region (its mask, or the ellipse inscribed in its box) as uint8 over `window`, a
+    crop of the frame around the box with room for the outline's outer band."""
+    h, w = shape
+    x1, y1, x2, y2 = (float(v) for v in detections.xyxy[i])
+    margin = int(np.ceil(BAND_GAP_PX + _band_px(0.5 * min(x2 - x1, y2 - y1)))) + 2
+    c0, r0 = max(int(np.floor(x1)) - margin, 0), max(int(np.floor(y1)) - margin, 0)
+    c1, r1 = min(int(np.ceil(x2)) + margin, w), min(int(np.ceil(y2)) + margin, h)
+    window = (slice(r0, r1), slice(c0, c1))
+    if detections.mask is not None:
+        return detections.mask[i][window].astype(np.uint8), window
+    region = np.zeros((r1 - r0, c1 - c0), np.uint8)
+    centre = (int(round((x1 + x2) / 2 - c0)), int(round((y1 + y2) / 2 - r0)))
+    axes = (max(int(round((x2 - x1) / 2)), 1), max(int(round((y2 - y1) / 2)), 1))
+    cv2.ellipse(region, centre, axes, 0, 0, 360, 1, -1)
+    return region, window
+
+
+def _band_px(radius_px: float) -> float:
+    return max(3.0, BAND_SHARE * radius_px)
+
+
+def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """The depth step back across the outline (mm, positive: what lies outside is farther), one per
+    angular sector around the region's centre that has depth on both sides of the outline.
+
+    Each sector compares the median depth of a band just inside the outline with that of a band just
+    outside it, both a couple of pixels off the outline (mixed pixels belong to neither). A tilted plane
+    steps by almost nothing across it; a body in front of its surroundings by about its radius or more.
+    """
+    if not region.any():
+        return np.zeros(0)
+    inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)
+    outside_px = cv2.distanceTransform((region == 0).astype(np.uint8), cv2.DIST_L2, 3)
+    rows, cols = np.nonzero(region)
+    radius_px = float(inside_px.max())
+    band = _band_px(radius_px)
+    inner = (inside_px >= BAND_GAP_PX) & (inside_px < BAND_GAP_PX + band) & (depth > 0)
+    outer = (outside_px >= BAND_GAP_PX) & (outside_px < BAND_GAP_PX + band) & (depth > 0)
+    yy, xx = np.indices(region.shape)
+    angle = np.arctan2(yy - rows.mean(), xx - cols.mean())
+    sector = np.minimum(((angle + np.pi) / (2 * np.pi) * SECTORS).astype(int), SECTORS - 1)
+    steps = []
+    for k in range(SECTORS):
+        a, b = depth[inner & (sector == k)], depth[outer & (sector == k)]
+        if a.size >= MIN_SECTOR_PIXELS and b.size >= MIN_SECTOR_PIXELS:
+            steps.append(float(np.median(b) - np.median(a)))
+    return np.asarray(steps)
+
+
+def _size_mm(detections: Detections, measurements: Measurements, i: int, front_mm: float, fx: float) -> float:
+    """The sizer's size (the larger of height and width), or the box's at the front's distance."""
+    sized = np.array([measurements.height_mm[i], measurements.width_mm[i]])
+    if np.isfinite(sized).any():
+        return float(np.nanmax(sized))
+    x1, y1, x2, y2 = detections.xyxy[i]
+    return float(max(x2 - x1, y2 - y1) * front_mm / fx)

@@ -1,0 +1,192 @@
+"""The depth check: a detection is a fruit only if it is a body in front of its surroundings, within the
+working distance and of a plausible size; what fails is flagged and kept out of the fruit table and the
+sizes."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+from conftest import make_frame, make_intrinsics, sphere_depth_mm, sphere_on_wall_mm
+
+from fieldsize import registry
+from fieldsize.depth_check import DepthCheck
+from fieldsize.depth_check_options import DepthCheckOptions
+from fieldsize.fruit_stage import FruitStage
+from fieldsize.fusion import fuse, is_fruit
+from fieldsize.fusion_options import FusionOptions
+from fieldsize.pipeline import Measuring, SurveyStats, run
+from fieldsize.tracks import Sighting, Track
+from fieldsize.types import CameraIntrinsics, Detections, Flag, Frame, Measurements
+
+K = make_intrinsics()
+TOMATO = DepthCheckOptions(enabled=True, distance_mm=(150, 2500), size_mm=(25, 120))
+
+
+def box_of(center_mm, radius_mm, k: CameraIntrinsics = K) -> tuple[float, float, float, float]:
+    x, y, z = center_mm
+    u, v, r = k.fx * x / z + k.cx, k.fy * y / z + k.cy, k.fx * radius_mm / z
+    return (u - r, v - r, u + r, v + r)
+
+
+def detections(*boxes) -> Detections:
+    n = len(boxes)
+    return Detections(np.array(boxes, float).reshape(-1, 4), np.ones(n), np.zeros(n, np.int64),
+                      np.array(["tomato"] * n, object))
+
+
+def unsized(n: int) -> Measurements:
+    return Measurements(np.full((n, 3), np.nan), np.full(n, np.nan), np.full(n, np.nan))
+
+
+def verdicts(frame: Frame, det: Detections, options: DepthCheckOptions = TOMATO) -> list[str]:
+    flags = DepthCheck(options).apply(frame, det, unsized(len(det))).flags
+    return [Flag.describe(int(f)) or "fruit" for f in flags]
+
+
+def tilted_wall_mm(k: CameraIntrinsics, distance_mm: float, slope: float) -> np.ndarray:
+    """A wall whose depth grows by `slope` mm per mm of height (steeply tilted away at the top)."""
+    v = np.arange(k.height, dtype=float)[:, None]
+    # depth z at row v satisfies z = d + slope * y, with y = (v - cy) z / fy
+    return np.broadcast_to(distance_mm / (1 - slope * (v - k.cy) / k.fy), (k.height, k.width)).copy()
+
+
+def test_a_sphere_in_front_of_a_wall_is_a_fruit_a_patch_of_the_wall_is_not():
+    centre = np.array([0.0, 0.0, 600.0])
+    depth, _ = sphere_on_wall_mm(K, centre, 35.0, 700.0)
+    frame = make_frame(depth_mm=depth)
+    patch = box_of((150.0, 100.0, 700.0), 35.0)  # fruit-coloured paint on the wall, as big as the fruit
+    assert verdicts(frame, detections(box_of(centre, 35.0), patch)) == ["fruit", "not_fruit|flat"]
+
+
+def test_a_patch_on_a_steeply_tilted_surface_is_flat_too():
+    # Across a 70 mm patch the tilted wall's depth changes by about 60 mm, more than the fruit's own
+    # step threshold: only comparing the two sides of the outline tells it from a body in front.
+    wall = tilted_wall_mm(K, 700.0, 0.9)
+    frame = make_frame(depth_mm=wall)
+    assert verdicts(frame, detections(box_of((0.0, 0.0, 700.0), 35.0))) == ["not_fruit|flat"]
+    depth = wall.copy()
+    z, hit = sphere_depth_mm(K, np.array([0.0, 0.0, 600.0]), 35.0)
+    depth[hit] = np.minimum(depth[hit], z[hit])
+    assert verdicts(make_frame(depth_mm=depth), detections(box_of((0.0, 0.0, 600.0), 35.0))) == ["fruit"]
+
+
+def test_a_far_blob_and_a_300_mm_fruit_are_not_fruit():
+    far = np.array([0.0, 0.0, 3500.0])  # a fruit-coloured blob beyond the working distance
+    depth, _ = sphere_on_wall_mm(K, far, 40.0, 4000.0)
+    assert verdicts(make_frame(depth_mm=depth), detections(box_of(far, 40.0))) == ["not_fruit|out_of_working_distance"]
+    huge = np.array([0.0, 0.0, 1500.0])  # a body in front of the wall, but 300 mm across
+    depth, _ = sphere_on_wall_mm(K, huge, 150.0, 2200.0)
+    assert verdicts(make_frame(depth_mm=depth), detections(box_of(huge, 150.0))) == ["not_fruit|implausible_size"]
+    everything = DepthCheckOptions(enabled=True)  # no size range, the default working distance
+    assert verdicts(make_frame(depth_mm=depth), detections(box_of(huge, 150.0)), everything) == ["fruit"]
+
+
+def test_without_depth_the_check_says_it_could_not_tell():
+    centre = np.array([0.0, 0.0, 600.0])
+    assert verdicts(make_frame(), detections(box_of(centre, 35.0))) == ["depth_unchecked"]
+    depth, hit = sphere_on_wall_mm(K, centre, 35.0, 700.0)
+    depth[~hit] = 0.0  # the sphere has depth, nothing around it does (sky, out of range)
+    assert verdicts(make_frame(depth_mm=depth), detections(box_of(centre, 35.0))) == ["depth_unchecked"]
+
+
+def test_leaves_in_front_of_half_the_outline_do_not_make_a_fruit_flat():
+    centre = np.array([0.0, 0.0, 600.0])
+    depth, _ = sphere_on_wall_mm(K, centre, 35.0, 700.0)
+    x1, y1, x2, y2 = (int(v) for v in box_of(centre, 35.0))
+    leaf = np.zeros(depth.shape, bool)
+    leaf[:, : (x1 + x2) // 2] = True
+    leaf &= np.abs(np.arange(depth.shape[0])[:, None] - (y1 + y2) / 2) < (y2 - y1)  # a leaf over the left half
+    depth[leaf] = 560.0  # in front of the fruit
+    region = np.zeros(depth.shape, np.uint8)  # the detector's mask: the fruit's visible right half
+    cv2.ellipse(region, ((x1 + x2) // 2, (y1 + y2) // 2), ((x2 - x1) // 2, (y2 - y1) // 2), 0, 0, 360, 1, -1)
+    region[leaf] = 0
+    det = detections((float((x1 + x2) // 2), y1, x2, y2))
+    det = Detections(det.xyxy, det.confidence, det.class_id, det.class_name, mask=region[None].astype(bool))
+    assert verdicts(make_frame(depth_mm=depth), det) == ["fruit"]
+
+
+def sighting(frame: int, flags: int = 0, height: float = 60.0) -> Sighting:
+    return Sighting(frame, "tomato", 0.9, (0.0, 0.0, 600.0), height, height, math.nan, 1.0, flags, 600.0)
+
+
+def test_a_track_of_rejected_sightings_is_not_a_fruit_a_fruit_rejected_now_and_then_is():
+    rejected = int(Flag.NOT_FRUIT | Flag.FLAT)
+    unchecked = int(Flag.DEPTH_UNCHECKED)
+    assert not is_fruit(Track(0, [sighting(k, rejected if k % 4 else 0) for k in range(12)]))
+    assert is_fruit(Track(1, [sighting(k, rejected if k % 4 == 0 else 0) for k in range(12)]))
+    assert is_fruit(Track(2, [sighting(k, unchecked) for k in range(5)]))  # no depth: not judged, kept
+    # a fruit's views that the depth check rejected saw a patch of it: they vote with the partial views
+    views = [sighting(k, rejected if k % 2 else 0, height=40.0 if k % 2 else 60.0) for k in range(12)]
+    fruit = fuse(Track(3, views), FusionOptions())
+    assert not fruit.sized and fruit.flags == ("partial",)
+
+
+class FixedBoxes:
+    """A detector that finds the same boxes in every frame (what a colour detector would on this scene)."""
+
+    def __init__(self, boxes) -> None:
+        self.boxes = boxes
+
+    def detect(self, frame: Frame) -> Detections:
+        return detections(*self.boxes)
+
+
+def test_what_is_not_fruit_stays_in_the_detections_but_not_in_the_fruit_table_or_the_sizes(tmp_path):
+    from fieldsize.sinks import CsvSink, FruitsSink, read_detections_csv, read_fruits_csv
+    from fieldsize.survey_end import end_survey
+
+    fruit = np.array([-120.0, 0.0, 600.0])
+    huge = np.array([90.0, 0.0, 1500.0])
+    depth, _ = sphere_on_wall_mm(K, fruit, 35.0, 2400.0)
+    z, hit = sphere_depth_mm(K, huge, 150.0)
+    depth[hit] = np.minimum(depth[hit], z[hit])
+    patch = box_of((-450.0, -550.0, 2400.0), 40.0)  # flat paint on the wall, upper left, fruit-sized
+    far = np.array([0.0, 0.0, 3000.0])  # beyond the wall's edge: a far blob through a gap
+    zf, hitf = sphere_depth_mm(K, far, 40.0)
+    gap = np.zeros(depth.shape, bool)
+    x1, y1, x2, y2 = (int(v) for v in box_of(far, 60.0))
+    gap[y1 + 120 : y2 + 120, x1 + 200 : x2 + 200] = True
+    far_at = np.array([far[0] + 200 * far[2] / K.fx, far[1] + 120 * far[2] / K.fy, far[2]])
+    zf, hitf = sphere_depth_mm(K, far_at, 40.0)
+    depth[gap] = 3300.0
+    depth[hitf] = zf[hitf]
+    frames = [make_frame(depth_mm=depth, index=k) for k in range(8)]
+    boxes = [box_of(fruit, 35.0), box_of(huge, 150.0), patch, box_of(far_at, 40.0)]
+    measuring = Measuring(FixedBoxes(boxes), registry.load("samplers", "bbox-median"),
+                          registry.load("sizers", "bbox-thin-lens"), depth_check=DepthCheck(TOMATO))
+    stage = FruitStage(registry.load("trackers", "iou-3d", {"min_hits": 3}), FusionOptions())
+    stats = SurveyStats()
+    with CsvSink(tmp_path / "detections.csv") as csv_sink, FruitsSink(tmp_path / "fruits.csv") as fruits_sink:
+        sinks = [csv_sink, fruits_sink]
+        run(frames, measuring, sinks, stage, stats=stats)
+        end = end_survey(sinks, stats, "complete", stage)
+    rows = read_detections_csv(tmp_path / "detections.csv")
+    assert len(rows) == 4 * len(frames)  # nothing is dropped from the detections
+    verdict = {round(r["x1"]): r["flags"] for r in rows}
+    assert [verdict[round(b[0])] for b in boxes] == [
+        "", "not_fruit|implausible_size", "not_fruit|flat", "not_fruit|out_of_working_distance"]
+    (only,) = read_fruits_csv(tmp_path / "fruits.csv")
+    assert only.sized and only.width_mm == pytest.approx(70.0, abs=8.0)
+    assert end.fruits is not None and end.fruits.not_fruit == 3 and stats.tracks_not_fruit == 3
+    assert stats.fruits == 1 and stats.not_fruit == 3 * len(frames)
+    assert stats.sized == len(frames) and max(stats.widths_mm) < 120.0  # the summary sizes only the fruit
+    assert end.stats["not_fruit"] == 3 * len(frames) and end.stats["tracks_not_fruit"] == 3
+
+
+def test_real_spheres_pass_and_the_cabinet_fronts_behind_them_fail(shared_data):
+    # Azure Kinect DK (ToF) frames: white spheres on a drawer unit, flat cabinet doors behind (see
+    # shared/data/PROVENANCE.md). Boxes drawn by hand on the colour image; the factory intrinsics.
+    folder = shared_data / "rgbd" / "azure_kinect_spheres"
+    k = CameraIntrinsics(1920, 1080, 917.1, 917.0, 959.5, 539.5)
+    spheres = [(956, 404, 60), (918, 504, 26)]  # the two whose depth is registered to the colour well
+    cabinet_fronts = [(400, 400, 560, 560), (1160, 200, 1280, 320), (760, 560, 1060, 660), (1300, 500, 1420, 620)]
+    boxes = [(x - r, y - r, x + r, y + r) for x, y, r in spheres] + cabinet_fronts
+    for n in (0, 1):
+        rgb = cv2.cvtColor(cv2.imread(str(folder / f"frame_0_{n}_color.png")), cv2.COLOR_BGR2RGB)
+        depth = cv2.imread(str(folder / f"frame_0_{n}_depth.png"), cv2.IMREAD_UNCHANGED)
+        frame = Frame(n, n / 30, rgb, depth, 0.001, k)
+        assert verdicts(frame, detections(*boxes), DepthCheckOptions(enabled=True)) == (
+            ["fruit"] * len(spheres) + ["not_fruit|flat"] * len(cabinet_fronts))
