@@ -58,7 +58,8 @@ class DepthCheck:
         inside = depth[region.astype(bool) & (depth > 0)]
         if inside.size < MIN_PIXELS:
             return Flag.DEPTH_UNCHECKED
-        front = float(np.percentile(inside, FRONT_PERCENTILE))
+        k = int(inside.size * FRONT_PERCENTILE / 100)
+        front = float(np.partition(inside, k)[k])
         if not o.distance_mm[0] <= front <= o.distance_mm[1]:
             return Flag.NOT_FRUIT | Flag.OUT_OF_WORKING_DISTANCE
         size = _size_mm(detections, measurements, i, front, frame.intrinsics.fx)
@@ -114,15 +115,26 @@ def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
     band = _band_px(radius_px)
     inner = (inside_px >= BAND_GAP_PX) & (inside_px < BAND_GAP_PX + band) & (depth > 0)
     outer = (outside_px >= BAND_GAP_PX) & (outside_px < BAND_GAP_PX + band) & (depth > 0)
-    yy, xx = np.indices(region.shape)
-    angle = np.arctan2(yy - rows.mean(), xx - cols.mean())
-    sector = np.minimum(((angle + np.pi) / (2 * np.pi) * SECTORS).astype(int), SECTORS - 1)
-    steps = []
-    for k in range(SECTORS):
-        a, b = depth[inner & (sector == k)], depth[outer & (sector == k)]
-        if a.size >= MIN_SECTOR_PIXELS and b.size >= MIN_SECTOR_PIXELS:
-            steps.append(float(np.median(b) - np.median(a)))
-    return np.asarray(steps)
+    centre = rows.mean(), cols.mean()
+
+    def sectors(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r, c = np.nonzero(pixels)
+        angle = np.arctan2(r - centre[0], c - centre[1])
+        return np.minimum(((angle + np.pi) / (2 * np.pi) * SECTORS).astype(int), SECTORS - 1), depth[r, c]
+
+    steps = _sector_medians(*sectors(outer)) - _sector_medians(*sectors(inner))
+    return steps[np.isfinite(steps)]
+
+
+def _sector_medians(sector: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """The median of `values` in each sector (NaN where fewer than MIN_SECTOR_PIXELS), in one sort."""
+    order = np.lexsort((values, sector))
+    counts = np.bincount(sector, minlength=SECTORS)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    ranked = values[order]
+    low = ranked[np.minimum(starts + (counts - 1) // 2, max(len(ranked) - 1, 0))] if len(ranked) else np.zeros(SECTORS)
+    high = ranked[np.minimum(starts + counts // 2, max(len(ranked) - 1, 0))] if len(ranked) else np.zeros(SECTORS)
+    return np.where(counts >= MIN_SECTOR_PIXELS, (low + high) / 2.0, np.nan)
 
 
 def _size_mm(detections: Detections, measurements: Measurements, i: int, front_mm: float, fx: float) -> float:
