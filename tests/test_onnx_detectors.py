@@ -20,8 +20,9 @@ from fieldsize import registry
 from fieldsize.errors import ConfigError
 from fieldsize.types import Flag, Frame
 from fieldsize_builtin import _onnx_runtime
-from fieldsize_builtin.detectors import _onnx
+from fieldsize_builtin.detectors import _onnx, _tiles
 from fieldsize_builtin.detectors._onnx import Letterbox, letterbox, nms
+from fieldsize_builtin.detectors._tiles import TileOptions
 
 W, H = 640, 480
 NAMES = [f"n{i}" for i in range(80)]
@@ -378,3 +379,158 @@ def test_survey_with_the_yolox_profile(shared_data, lab_recording, tmp_path, mon
     plugins = json.loads(outputs.manifest.read_text())["plugins"]
     assert plugins["detector"]["name"] == "onnx-yolox"
     assert plugins["detector"]["options"]["model"] == str(shared_data.resolve() / "models/yolox_nano/yolox_nano.onnx")
+
+
+# ---------------------------------------------------------------- tiled inference
+
+
+@pytest.mark.parametrize(
+    ("frame_hw", "tile", "overlap"),
+    [((1080, 1920), 416, 0.2), ((3000, 4000), 416, 0.2), ((820, 1280), 640, 0.5), ((500, 416), 416, 0.0)],
+)
+def test_the_tile_grid_covers_the_frame_with_the_overlap_asked_for(frame_hw, tile, overlap):
+    grid = _tiles.tile_grid(frame_hw, (tile, tile), overlap)
+    h, w = frame_hw
+    covered = np.zeros(frame_hw, np.int32)
+    for x0, y0, x1, y1 in grid:
+        assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h and (x1 - x0, y1 - y0) == (min(tile, w), min(tile, h))
+        covered[y0:y1, x0:x1] += 1
+    assert (covered >= 1).all()
+    for length in (h, w):
+        starts = _tiles.tile_starts(length, min(tile, length), overlap)
+        assert starts[0] == 0 and starts[-1] + min(tile, length) == length  # the last tile is flush with the border
+        assert all(min(tile, length) - (b - a) >= overlap * tile - 1 for a, b in zip(starts, starts[1:]))
+    if overlap == 0.2 and frame_hw == (1080, 1920):
+        assert len(grid) == 3 * 6  # 416 px tiles, at most 333 px apart
+
+
+def test_tile_options_are_checked(yolox_model):
+    assert yolox(yolox_model).config.tiles == "off"
+    assert yolox(yolox_model, tiles={"size": 320}).config.tiles == TileOptions(size=320, overlap=0.2, global_pass=True)
+    for bad in ["on", {"size": 320, "overlap": 0.2, "stride": 100}, {"size": 16}, {"size": 320, "overlap": 0.9}]:
+        with pytest.raises(ConfigError, match=r"detector.options.tiles"):
+            registry.load("detectors", "onnx-yolox", {"model": str(yolox_model), "tiles": bad}, "detector.options")
+
+
+def test_a_box_cut_by_a_seam_gives_way_to_the_tile_holding_it_whole():
+    frame_hw = (480, 800)
+    left, right = (0, 0, 416, 480), (384, 0, 800, 480)  # overlapping 32 px
+    whole = np.array([[380.0, 100.0, 412.0, 140.0]])  # the fruit, wholly inside the left tile
+    piece = np.array([[384.0, 101.0, 411.0, 139.0]])  # the right tile sees it cut by its left border
+    elsewhere = np.array([[600.0, 100.0, 640.0, 140.0]])
+    assert _tiles.seam_cut(piece, right, frame_hw).tolist() == [True]
+    assert _tiles.seam_cut(whole, left, frame_hw).tolist() == [False]
+    assert _tiles.seam_cut(np.array([[0.0, 0.0, 20.0, 20.0]]), left, frame_hw).tolist() == [False]  # frame border
+    xyxy = np.concatenate([piece, whole, elsewhere])
+    score = np.array([0.9, 0.6, 0.5])  # the cut piece scores best: it still gives way
+    sources = [(piece, right), (whole, left), (elsewhere, right)]
+    cut = np.concatenate([_tiles.seam_cut(b, t, frame_hw) for b, t in sources])
+    assert _tiles.merge(xyxy, score, np.zeros(3, np.int64), cut, 0.45).tolist() == [1, 2]
+    # another class is not suppressed, and a third of a fruit (IoU below the NMS threshold) is still a piece
+    assert _tiles.merge(xyxy, score, np.array([0, 1, 0]), cut, 0.45).tolist() == [1, 2, 0]  # whole boxes first
+    third = np.array([[384.0, 101.0, 395.0, 139.0]])
+    kept = _tiles.merge(
+        np.concatenate([third, whole]), np.array([0.9, 0.6]), np.zeros(2, np.int64), np.array([True, False]), 0.45
+    )
+    assert kept.tolist() == [1]
+
+
+def yolox_apples(models: Path, tiles) -> object:
+    folder = models / "yolox_nano"
+    options = {"model": str(folder / "yolox_nano.onnx"), "class_names_file": str(folder / "coco_classes.txt")}
+    return registry.load("detectors", "onnx-yolox", {**options, "classes": ["apple"], "tiles": tiles})
+
+
+def labelled_apples(images: Path) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(RGB image, xyxy of the labelled apples) of every photo of a YOLO-labelled folder."""
+    photos = []
+    for jpg in sorted(images.glob("*.jpg")):
+        rgb = cv2.cvtColor(cv2.imread(str(jpg)), cv2.COLOR_BGR2RGB)
+        h, w = rgb.shape[:2]
+        labels = np.loadtxt(jpg.with_suffix(".txt"), ndmin=2)
+        cx, cy, bw, bh = labels[:, 1] * w, labels[:, 2] * h, labels[:, 3] * w, labels[:, 4] * h
+        photos.append((rgb, np.stack([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2], axis=1)))
+    return photos
+
+
+def mosaic(photos: list[tuple[np.ndarray, np.ndarray]], w: int = 1920, h: int = 1080):
+    """The small photos side by side at native resolution in a grey 1920x1080 frame: small fruit in a large frame."""
+    canvas, boxes, x, y, row = np.full((h, w, 3), 114, np.uint8), [], 0, 0, 0
+    for rgb, gt in photos:
+        ph, pw = rgb.shape[:2]
+        if max(ph, pw) > 416:
+            continue
+        if x + pw > w:
+            x, y, row = 0, y + row, 0
+        if y + ph > h:
+            break
+        canvas[y : y + ph, x : x + pw] = rgb
+        boxes.append(gt + [x, y, x, y])
+        x, row = x + pw, max(row, ph)
+    return canvas, np.concatenate(boxes)
+
+
+def recall_and_time(detector, photos) -> tuple[float, float]:
+    """Recall at IoU 0.5 over all labelled apples, and the mean detect time per image in seconds."""
+    import time
+
+    from fieldsize.geometry import box_iou
+
+    found = total = 0
+    seconds = 0.0
+    for rgb, gt in photos:
+        frame = make_frame(rgb, intrinsics=make_intrinsics(rgb.shape[1], rgb.shape[0], 500.0))
+        start = time.perf_counter()
+        det = detector.detect(frame)
+        seconds += time.perf_counter() - start
+        if len(det):
+            found += int((box_iou(gt, det.xyxy).max(axis=1) >= 0.5).sum())
+        total += len(gt)
+    return found / total, seconds / len(photos)
+
+
+def test_tiles_off_changes_nothing(shared_data):
+    detector = yolox_apples(shared_data / "models", "off")
+    for name in ["coco_val_fruit/000000006614.jpg", "apples_labelled/pexels-photo-206959*.jpg"]:
+        paths = sorted((shared_data / "images").glob(name))
+        frame = photo_frame(paths[0])
+        # the pipeline as it was before tiles: one letterbox, decode, filters, NMS, back to the frame
+        blob, box = detector._preprocess(frame.color)
+        xyxy, score, class_id = detector._decode(detector.model.run(blob))
+        keep = (score >= 0.25) & (class_id == 47)
+        best = _onnx.nms(xyxy[keep], score[keep], class_id[keep], 0.45, max_detections=300)
+        xyxy, score, class_id = xyxy[keep][best], score[keep][best], class_id[keep][best]
+        before = detector._detections(box.to_original(xyxy), score, class_id, frame.shape)
+        for tiles in ["off", "auto"] if max(frame.shape) <= 1.5 * 416 else ["off"]:  # auto leaves small frames whole
+            now = yolox_apples(shared_data / "models", tiles).detect(frame)
+            np.testing.assert_array_equal(now.xyxy, before.xyxy)
+            np.testing.assert_array_equal(now.confidence, before.confidence)
+            np.testing.assert_array_equal(now.flags, before.flags)
+
+
+def test_a_fruit_larger_than_a_tile_comes_out_once(shared_data):
+    rgb, gt = labelled_apples(shared_data / "images/apples_labelled")[0]  # 1280x820, one apple of about 550x490 px
+    assert rgb.shape[:2] == (820, 1280) and len(gt) == 1
+    frame = make_frame(rgb, intrinsics=make_intrinsics(1280, 820, 500.0))
+    det = yolox_apples(shared_data / "models", "auto").detect(frame)
+    assert len(det) == 1
+    from fieldsize.geometry import box_iou
+
+    assert box_iou(gt, det.xyxy)[0, 0] >= 0.5
+
+
+def test_tiles_do_not_lose_recall_on_labelled_apples(shared_data):
+    """YOLOX-Nano recall at IoU 0.5 with tiles off and auto: on the labelled photos as they are (mostly
+    smaller than the 416 px input, so auto tiles only the two large ones) and on a 1920x1080 mosaic of
+    the small ones at native resolution, where an apple is 10-30 px at model scale untiled."""
+    photos = labelled_apples(shared_data / "images/apples_labelled")
+    sets = {"photos": photos, "mosaic 1920x1080": [mosaic(photos)]}
+    for what, images in sets.items():
+        off, off_s = recall_and_time(yolox_apples(shared_data / "models", "off"), images)
+        auto, auto_s = recall_and_time(yolox_apples(shared_data / "models", "auto"), images)
+        n = sum(len(gt) for _, gt in images)
+        print(f"\n{what}: {len(images)} images, {n} apples; recall off {off:.3f} ({off_s * 1000:.0f} ms/image), "
+              f"auto {auto:.3f} ({auto_s * 1000:.0f} ms/image)")
+        assert auto >= off, what
+        if what.startswith("mosaic"):
+            assert auto > off  # the point of tiles: small fruit in a large frame

@@ -5,6 +5,9 @@ A subclass says how its network's output is laid out (`_check_layout`), how to p
 does the rest. Everything that can go wrong with a model file (missing, not ONNX, wrong layout, class
 names that do not fit) is found when the detector is built, so a profile fails before a survey starts.
 
+With the `tiles` option a large frame is cut into overlapping tiles, each run through the network at
+its own letterbox, and the boxes of all tiles are merged (`_tiles`).
+
 Boxes are continuous coordinates in which the network input spans [0, width] x [0, height]; mapped
 back through the letterbox they are the original frame's pixel-edge coordinates directly.
 """
@@ -28,6 +31,8 @@ from typing_extensions import Self
 from fieldsize.errors import ConfigError
 from fieldsize.protocols import PluginConfig
 from fieldsize_builtin._onnx_runtime import execution_providers, first_line, model_input_size
+from fieldsize_builtin.detectors import _tiles
+from fieldsize_builtin.detectors._tiles import TileOptions
 from fieldsize.types import Detections, Flag, Frame
 
 WHERE = "detector.options"
@@ -79,6 +84,12 @@ class OnnxDetectorConfig(PluginConfig):
         None,
         description="A text file of class names, one per line in id order (blank lines ignored); replaces the "
         "names the model carries.",
+    )
+    tiles: Literal["off", "auto"] | TileOptions = Field(
+        "off",
+        description="Tiled inference for frames much larger than the network input: off; auto = tiles of the "
+        "input size at native resolution overlapping by 0.2 plus the whole frame, when a frame side exceeds "
+        "1.5x the input's; or {size: PX, overlap: FRACTION, global_pass: true}.",
     )
     edge_margin_px: float = Field(
         1.0, ge=0.0, le=100.0, description="Flag edge_cut when a box comes within this many pixels of the border."
@@ -329,7 +340,15 @@ class OnnxDetector(abc.ABC):
         return names
 
     def detect(self, frame: Frame) -> Detections:
-        blob, box = self._preprocess(frame.color)
+        passes = _tiles.plan(self.config.tiles, frame.shape, self.model.input_hw)
+        if passes is None:
+            xyxy, score, class_id = self._run(frame.color)
+            return self._detections(xyxy, score, class_id, frame.shape)
+        return self._detect_tiled(frame, *passes)
+
+    def _run(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(xyxy in the image's pixels, score, class id) after the filters and NMS, best first."""
+        blob, box = self._preprocess(rgb)
         xyxy, score, class_id = self._decode(self.model.run(blob))
         keep = score >= self.config.confidence_threshold
         if self._keep_classes is not None:
@@ -343,7 +362,30 @@ class OnnxDetector(abc.ABC):
             class_agnostic=self.config.class_agnostic_nms,
             max_detections=self.config.max_detections,
         )
-        return self._detections(box.to_original(xyxy[best]), score[best], class_id[best], frame.shape)
+        return box.to_original(xyxy[best]), score[best], class_id[best]
+
+    def _detect_tiled(self, frame: Frame, tiles: list[_tiles.Rect], global_pass: bool) -> Detections:
+        """Each tile at its own letterbox (and the whole frame when `global_pass`), merged across passes."""
+        h, w = frame.shape
+        parts = []
+        for tile in [*tiles, *([None] if global_pass else [])]:
+            x0, y0, x1, y1 = tile or (0, 0, w, h)
+            xyxy, score, class_id = self._run(frame.color[y0:y1, x0:x1])
+            xyxy = np.clip(xyxy, 0.0, [x1 - x0, y1 - y0] * 2) + [x0, y0, x0, y0]
+            parts.append((xyxy, score, class_id, _tiles.seam_cut(xyxy, tile, (h, w))))
+        xyxy, score, class_id, cut = (np.concatenate(p) for p in zip(*parts))
+        c = self.config
+        best = _tiles.merge(
+            xyxy,
+            score,
+            class_id,
+            cut,
+            c.iou_threshold,
+            class_agnostic=c.class_agnostic_nms,
+            max_detections=c.max_detections,
+        )
+        best = best[np.argsort(-score[best], kind="stable")]
+        return self._detections(xyxy[best], score[best], class_id[best], (h, w))
 
     def _detections(
         self, xyxy: np.ndarray, score: np.ndarray, class_id: np.ndarray, shape: tuple[int, int]
