@@ -252,9 +252,14 @@ def class_filter(classes: list[int | str], names: list[str]) -> np.ndarray:
 
 
 class OnnxModel:
-    """An onnxruntime session of a one-input, one-output image model, checked when it is opened."""
+    """An onnxruntime session of a one-input image model with `n_outputs` outputs, checked when it is opened."""
 
-    def __init__(self, config: OnnxDetectorConfig) -> None:
+    def __init__(
+        self,
+        config: OnnxDetectorConfig,
+        n_outputs: int = 1,
+        expects: str = "an image model with one input and one output",
+    ) -> None:
         import onnxruntime as ort
 
         options = ort.SessionOptions()
@@ -267,19 +272,22 @@ class OnnxModel:
         except Exception as exc:  # onnxruntime's errors derive from Exception only
             raise ConfigError(f"{WHERE}.model: {path} is not a usable ONNX model: {first_line(exc)}") from None
         inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
-        if len(inputs) != 1 or len(outputs) != 1:
+        if len(inputs) != 1 or len(outputs) != n_outputs:
             raise ConfigError(
-                f"{WHERE}.model: expected an image model with one input and one output, {path.name} has "
+                f"{WHERE}.model: expected {expects}, {path.name} has "
                 f"inputs {[i.name for i in inputs]} and outputs {[o.name for o in outputs]}"
             )
-        self.input_name, self.output_name = inputs[0].name, outputs[0].name
+        self.input_name, self.output_names = inputs[0].name, [o.name for o in outputs]
+        self.output_name = self.output_names[0]
         self.input_dtype = self._input_dtype(inputs[0].type)
         self.input_hw = model_input_size(inputs[0].shape, config.input_size, WHERE)
         self.metadata: dict[str, str] = dict(self.session.get_modelmeta().custom_metadata_map)
-        # One run on a blank image gives the output's actual shape (dynamic exports declare none) and
+        # One run on a blank image gives the outputs' actual shapes (dynamic exports declare none) and
         # takes the first-run cost out of the first frame.
         try:
-            self.output_shape = tuple(self.run(np.zeros((1, 3, *self.input_hw), self.input_dtype)).shape)
+            blank = self.run_all(np.zeros((1, 3, *self.input_hw), self.input_dtype))
+            self.output_shapes = [tuple(o.shape) for o in blank]
+            self.output_shape = self.output_shapes[0]
         except Exception as exc:
             raise ConfigError(f"{WHERE}.model: {path.name} fails on a blank image: {first_line(exc)}") from None
 
@@ -291,16 +299,22 @@ class OnnxModel:
     def run(self, blob: np.ndarray) -> np.ndarray:
         return self.session.run([self.output_name], {self.input_name: blob})[0]
 
+    def run_all(self, blob: np.ndarray) -> list[np.ndarray]:
+        """Every output, in the model's order."""
+        return self.session.run(self.output_names, {self.input_name: blob})
+
 
 class OnnxDetector(abc.ABC):
     """Template of a single-output ONNX detector; subclasses give Config, layout, preprocessing, decoding."""
 
     Config: ClassVar[type[OnnxDetectorConfig]] = OnnxDetectorConfig
     config: OnnxDetectorConfig
+    _n_outputs: ClassVar[int] = 1  # a subclass with more outputs says how many and what they are
+    _expects: ClassVar[str] = "an image model with one input and one output"
 
     def __init__(self, config: OnnxDetectorConfig) -> None:
         self.config = config
-        self.model = OnnxModel(config)
+        self.model = OnnxModel(config, self._n_outputs, self._expects)
         self.num_classes = self._check_layout(self.model.output_shape)
         self.class_names = self._resolve_names()
         self._keep_classes = None if config.classes is None else class_filter(config.classes, self.class_names)
@@ -350,19 +364,24 @@ class OnnxDetector(abc.ABC):
         """(xyxy in the image's pixels, score, class id) after the filters and NMS, best first."""
         blob, box = self._preprocess(rgb)
         xyxy, score, class_id = self._decode(self.model.run(blob))
+        best = self._select(xyxy, score, class_id)
+        return box.to_original(xyxy[best]), score[best], class_id[best]
+
+    def _select(self, xyxy: np.ndarray, score: np.ndarray, class_id: np.ndarray) -> np.ndarray:
+        """Indices of the candidates the confidence threshold, class filter and NMS keep, best first."""
         keep = score >= self.config.confidence_threshold
         if self._keep_classes is not None:
             keep &= np.isin(class_id, self._keep_classes)
-        xyxy, score, class_id = xyxy[keep], score[keep], class_id[keep]
+        kept = np.flatnonzero(keep)
         best = nms(
-            xyxy,
-            score,
-            class_id,
+            xyxy[kept],
+            score[kept],
+            class_id[kept],
             self.config.iou_threshold,
             class_agnostic=self.config.class_agnostic_nms,
             max_detections=self.config.max_detections,
         )
-        return box.to_original(xyxy[best]), score[best], class_id[best]
+        return kept[best]
 
     def _detect_tiled(self, frame: Frame, tiles: list[_tiles.Rect], global_pass: bool) -> Detections:
         """Each tile at its own letterbox (and the whole frame when `global_pass`), merged across passes."""
@@ -388,12 +407,19 @@ class OnnxDetector(abc.ABC):
         return self._detections(xyxy[best], score[best], class_id[best], (h, w))
 
     def _detections(
-        self, xyxy: np.ndarray, score: np.ndarray, class_id: np.ndarray, shape: tuple[int, int]
+        self,
+        xyxy: np.ndarray,
+        score: np.ndarray,
+        class_id: np.ndarray,
+        shape: tuple[int, int],
+        mask: np.ndarray | None = None,
     ) -> Detections:
+        """Detections of frame boxes (clipped, edge cuts flagged), with the (N, H, W) masks of a segmenter."""
         h, w = shape
         xyxy = np.clip(xyxy, 0.0, [w, h, w, h])
         inside = (xyxy[:, 2] > xyxy[:, 0]) & (xyxy[:, 3] > xyxy[:, 1])  # boxes wholly in the padding vanish
         xyxy, score, class_id = xyxy[inside], score[inside], class_id[inside]
+        mask = None if mask is None else mask[inside]
         if not len(xyxy):
             return Detections.empty()
         m = self.config.edge_margin_px
@@ -404,4 +430,5 @@ class OnnxDetector(abc.ABC):
             class_id=class_id.astype(np.int64),
             class_name=np.array([self.class_names[i] for i in class_id], dtype=object),
             flags=np.where(edge, int(Flag.EDGE_CUT), 0).astype(np.int64),
+            mask=mask,
         )
