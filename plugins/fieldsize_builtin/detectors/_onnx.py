@@ -32,6 +32,7 @@ from fieldsize.errors import ConfigError
 from fieldsize.protocols import PluginConfig
 from fieldsize_builtin._onnx_runtime import execution_providers, first_line, model_input_size
 from fieldsize_builtin.detectors import _tiles
+from fieldsize_builtin.detectors._nms import greedy_keep
 from fieldsize_builtin.detectors._tiles import TileOptions
 from fieldsize.types import Detections, Flag, Frame
 
@@ -194,16 +195,7 @@ def nms(
     if not class_agnostic:
         ids = class_id[order]
         overlaps &= ids[:, None] == ids[None, :]
-    suppressed = np.zeros(order.size, bool)
-    keep = []
-    for i in range(order.size):
-        if suppressed[i]:
-            continue
-        keep.append(i)
-        if max_detections is not None and len(keep) == max_detections:
-            break
-        suppressed |= overlaps[i]
-    return order[np.asarray(keep, np.intp)]
+    return greedy_keep(order, overlaps, max_detections)
 
 
 def read_names_file(path: Path) -> list[str]:

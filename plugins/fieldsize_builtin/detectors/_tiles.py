@@ -18,6 +18,7 @@ import numpy as np
 from pydantic import Field
 
 from fieldsize.protocols import PluginConfig
+from fieldsize_builtin.detectors._nms import greedy_keep
 
 SEAM_PX = 2.0  # a box within this many frame pixels of an inner tile border is cut by the seam
 CONTAINED = 0.7  # a cut box whose area lies this much inside a better box of its class is a piece of it
@@ -117,13 +118,4 @@ def merge(
     if not class_agnostic:
         ids = class_id[order]
         drops &= ids[:, None] == ids[None, :]
-    suppressed = np.zeros(order.size, bool)
-    keep = []
-    for i in range(order.size):
-        if suppressed[i]:
-            continue
-        keep.append(i)
-        if max_detections is not None and len(keep) == max_detections:
-            break
-        suppressed |= drops[i]
-    return order[np.asarray(keep, np.intp)]
+    return greedy_keep(order, drops, max_detections)
