@@ -10,6 +10,10 @@ wall has the same depth inside its outline as just outside it. So a detection is
   (k sigma_z, with the stereo model sigma_z = z^2 * subpixel / (f * B)) and by more than a quarter of its
   own radius (`flat` otherwise). Comparing the two sides of the outline, sector by sector, makes a
   tilted plane flat however steep its tilt; leaves in front of part of the outline only step forward;
+- its surface bulges towards the camera as a spheroid's cap does (`not_convex` otherwise): a paraboloid
+  fitted to its 3D points curves at least a third as much as a sphere of its size, where the depth noise
+  is small enough to tell. A flat fruit-coloured board standing in front of the leaves steps back at its
+  outline like a fruit, but does not bulge; the crescent of a fruit half hidden behind another still does;
 - its front surface lies within the profile's working distance (`out_of_working_distance`);
 - its metric size lies within the profile's plausible range for the fruit (`implausible_size`).
 
@@ -26,7 +30,7 @@ import cv2
 import numpy as np
 
 from fieldsize.depth_check_options import DepthCheckOptions
-from fieldsize.types import Detections, Flag, Frame, Measurements
+from fieldsize.types import CameraIntrinsics, Detections, Flag, Frame, Measurements
 
 FRONT_PERCENTILE = 25  # of the interior's depth: the fruit's front half, robust to background in the box
 RADIUS_SHARE = 0.25  # the step must exceed this share of the fruit's radius (a sphere steps back ~ r)
@@ -36,6 +40,12 @@ MIN_SECTORS = 4  # fewer sectors with depth on both sides of the outline: not en
 MIN_SECTOR_PIXELS = 3
 BAND_GAP_PX = 2.0  # the bands start this far off the outline (mixed pixels, edge fattening)
 BAND_SHARE = 0.15  # band width, as a share of the region's radius (at least 3 px)
+# A surface whose fitted curvature is below this share of a sphere's of the detection's radius is not
+# convex: its radius of curvature is over three times its outline's.
+MIN_CURVATURE_SHARE = 0.3
+CORRELATED_PX = 9  # stereo depth noise is correlated over about a 3 x 3 patch of pixels
+MIN_FIT_POINTS = 20
+MAX_FIT_POINTS = 4000  # larger regions are subsampled on a regular grid
 
 
 class DepthCheck:
@@ -73,7 +83,11 @@ class DepthCheck:
         radius = size / 2 if np.isfinite(size) else 0.0
         step = max(o.noise_sigmas * sigma, RADIUS_SHARE * radius)
         behind = float(np.mean(steps > step))
-        return Flag.NONE if behind >= o.min_behind_share else Flag.NOT_FRUIT | Flag.FLAT
+        if behind < o.min_behind_share:
+            return Flag.NOT_FRUIT | Flag.FLAT
+        if not _convex(region, depth, window, frame.intrinsics, front, radius, sigma, o.noise_sigmas):
+            return Flag.NOT_FRUIT | Flag.NOT_CONVEX
+        return Flag.NONE
 
 
 def _region(shape: tuple[int, int], detections: Detections, i: int) -> tuple[np.ndarray, tuple[slice, slice]]:
@@ -124,6 +138,55 @@ def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
 
     steps = _sector_medians(*sectors(outer)) - _sector_medians(*sectors(inner))
     return steps[np.isfinite(steps)]
+
+
+def _convex(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], intrinsics: CameraIntrinsics,
+            front_mm: float, radius_mm: float, sigma_mm: float, k: float) -> bool:
+    """Whether the region's surface bulges towards the camera like a body of `radius_mm`.
+
+    Fits z = a + b x + c y + d (x^2 + y^2) to the region's 3D points (mm; a plane, tilted or not, is
+    exactly linear there) within a radius in depth of its front (a fruit's surface cannot lie farther
+    from its front than its depth, nor much nearer: what does is background seen past the outline or a
+    leaf in front), twice, the second time without the points the first fit leaves far off. A sphere of radius r fitted so gives d of about 1.2-1.6 / (2 r), more on a
+    crescent left by an occluder; a surface is convex when d is at least MIN_CURVATURE_SHARE / (2 r).
+    Where the noise (sigma per pixel, correlated over CORRELATED_PX) leaves d too uncertain to tell
+    (k standard errors above that), or too few points have depth, the surface is not judged and passes:
+    the outline's step back has already shown a body in front of its surroundings.
+    """
+    if not radius_mm > 0:
+        return True
+    inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)
+    slack = radius_mm + k * sigma_mm
+    on_body = (depth >= front_mm - slack) & (depth <= front_mm + 1.5 * slack)
+    rows, cols = np.nonzero((inside_px >= min(BAND_GAP_PX, 0.2 * float(inside_px.max()))) & on_body & (depth > 0))
+    if rows.size < MIN_FIT_POINTS:
+        return True
+    step = max(1, int(np.sqrt(rows.size / MAX_FIT_POINTS)))
+    if step > 1:
+        keep = (rows % step == 0) & (cols % step == 0)
+        rows, cols = rows[keep], cols[keep]
+    z = depth[rows, cols].astype(np.float64)
+    x = (cols + window[1].start - intrinsics.cx) * z / intrinsics.fx
+    y = (rows + window[0].start - intrinsics.cy) * z / intrinsics.fy
+    x, y = x - x.mean(), y - y.mean()
+    design = np.column_stack([np.ones_like(z), x, y, x * x + y * y])
+    fit = np.linalg.lstsq(design, z, rcond=None)[0]
+    residual = np.abs(z - design @ fit)
+    near = residual <= max(3.0 * 1.4826 * float(np.median(residual)), 3.0 * sigma_mm)
+    if near.sum() < MIN_FIT_POINTS:
+        return True
+    design, z = design[near], z[near]
+    fit = np.linalg.lstsq(design, z, rcond=None)[0]
+    try:
+        variance = np.linalg.inv(design.T @ design)[3, 3]
+    except np.linalg.LinAlgError:
+        return True
+    # Subsampling by `step` leaves step^2 pixels per point: fewer of them correlated with each other.
+    standard_error = sigma_mm * np.sqrt(variance * max(CORRELATED_PX / step**2, 1.0))
+    least = MIN_CURVATURE_SHARE / (2.0 * radius_mm)
+    if least < k * standard_error:
+        return True
+    return float(fit[3]) >= least
 
 
 def _sector_medians(sector: np.ndarray, values: np.ndarray) -> np.ndarray:

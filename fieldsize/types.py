@@ -35,6 +35,7 @@ class Flag(enum.IntFlag):
     OUT_OF_WORKING_DISTANCE = enum.auto()  # its front lies outside the profile's working distance
     IMPLAUSIBLE_SIZE = enum.auto()  # its metric size lies outside the profile's range for the fruit
     DEPTH_UNCHECKED = enum.auto()  # too little depth inside or around it to check it
+    NOT_CONVEX = enum.auto()  # steps back at its outline but its surface does not bulge like a fruit's: a flat board
 
     @classmethod
     def describe(cls, value: int) -> str:

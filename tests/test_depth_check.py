@@ -73,6 +73,44 @@ def test_a_patch_on_a_steeply_tilted_surface_is_flat_too():
     assert verdicts(make_frame(depth_mm=depth), detections(box_of((0.0, 0.0, 600.0), 35.0))) == ["fruit"]
 
 
+def stereo_noise(depth: np.ndarray, rng: np.random.Generator, options: DepthCheckOptions = TOMATO) -> np.ndarray:
+    """Depth with the stereo model's noise, correlated over 3 x 3 patches as a D435's is."""
+    sigma = depth**2 * options.subpixel / (K.fx * options.baseline_mm)
+    white = rng.standard_normal(depth.shape)
+    patchy = cv2.blur(white, (3, 3)) * 3.0  # unit variance again, correlated over 3 x 3
+    return depth + sigma * patchy
+
+
+def test_a_flat_board_in_front_of_the_leaves_steps_back_like_a_fruit_but_is_not_convex():
+    centre = np.array([0.0, 0.0, 600.0])
+    board = np.full((K.height, K.width), 700.0)
+    _, disc = sphere_depth_mm(K, centre, 35.0)
+    board[disc] = 600.0  # a round fruit-coloured plate hanging 100 mm in front of the leaves
+    rng = np.random.default_rng(3)
+    assert verdicts(make_frame(depth_mm=stereo_noise(board, rng)), detections(box_of(centre, 35.0))) == [
+        "not_fruit|not_convex"]
+    tilted = board.copy()  # the plate turned 40 degrees about its vertical axis is no rounder
+    u = np.arange(K.width, dtype=float)[None, :] - K.cx
+    tilted[disc] = np.broadcast_to(600.0 + np.tan(np.radians(40)) * u * 600.0 / K.fx, board.shape)[disc]
+    assert verdicts(make_frame(depth_mm=stereo_noise(tilted, rng)), detections(box_of(centre, 35.0))) == [
+        "not_fruit|not_convex"]
+    fruit, _ = sphere_on_wall_mm(K, centre, 35.0, 700.0)
+    for seed in range(5):  # the real sphere passes with the same noise, whatever its draw
+        noisy = stereo_noise(fruit, np.random.default_rng(seed))
+        assert verdicts(make_frame(depth_mm=noisy), detections(box_of(centre, 35.0))) == ["fruit"]
+
+
+def test_where_noise_hides_the_bulge_the_surface_is_not_judged():
+    # A 60 mm fruit at 2.4 m spans 15 px: its bulge of some 11 mm is below what the stereo noise there
+    # (15 mm a pixel) lets its few pixels resolve, so the outline's step back decides alone, and a plate
+    # as small and as far is not called convex or not.
+    centre = np.array([0.0, 0.0, 2400.0])
+    board = np.full((K.height, K.width), 2900.0)
+    _, disc = sphere_depth_mm(K, centre, 30.0)
+    board[disc] = 2400.0
+    assert verdicts(make_frame(depth_mm=board), detections(box_of(centre, 30.0))) == ["fruit"]
+
+
 def test_a_far_blob_and_a_300_mm_fruit_are_not_fruit():
     far = np.array([0.0, 0.0, 3500.0])  # a fruit-coloured blob beyond the working distance
     depth, _ = sphere_on_wall_mm(K, far, 40.0, 4000.0)
