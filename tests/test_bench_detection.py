@@ -74,3 +74,14 @@ def test_a_folder_without_photos_or_with_a_broken_one_says_so(tmp_path: Path) ->
     (tmp_path / "x.jpg").write_bytes(b"not a jpeg")
     with pytest.raises(SourceError, match="cannot read"):
         photo_frames(tmp_path)
+
+
+def test_the_apple_orchard_profile_finds_most_labelled_apples(shared_data: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    # The measurement that chose its detector (docs/benchmarks/detection.md): YOLOX with tiles against the
+    # colour detector with red-apple ranges, on the real labelled photos.
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])  # the profile's model path is relative to the repository
+    photos = shared_data / "images" / "apples_labelled"
+    (apple, tomato) = score_profiles(photos, photos, ["apple-orchard", "tomato-d435"], [], 0.5)
+    assert apple.true_positives + apple.false_negatives == 38
+    assert apple.recall >= 0.7 and apple.precision >= 0.75
+    assert apple.f1 > tomato.f1 + 0.3

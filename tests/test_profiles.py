@@ -51,7 +51,7 @@ def test_builtin_profiles_come_from_the_installed_package(outside):
     assert len(builtin) == 1 and builtin[0].error is None
     assert builtin[0].path is not None and (builtin[0].path / "tomato-d435.yaml").is_file()
     found = profile_files.available()
-    assert {"tomato-d435", "tomato-d435-seed000", "mango-kinect2", "apple-d435-yolox"} <= set(found)
+    assert {"tomato-d435", "tomato-d435-seed000", "mango-kinect2", "apple-d435-yolox", "apple-orchard"} <= set(found)
     for name in found:
         profile.load(name)  # every built-in profile keeps its shape
 
