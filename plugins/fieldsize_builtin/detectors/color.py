@@ -1,8 +1,10 @@
 """Colour-threshold fruit detector (seeds 002 sections 2.6-2.8, 003 method 2).
 
-Pixels whose HSV colour falls in a ripe-fruit range (red/orange for tomatoes by default) are candidates;
-optionally Otsu's threshold on L* over the candidates and their surroundings keeps the brighter,
-fruit-like class, and fixed a*/b* intervals then drop leaf and branch colours (seed 002). Opening
+Pixels whose HSV colour falls in a ripe-fruit range (red/orange for tomatoes by default) are candidates.
+HSV saturation calls brown, tan, soil and wood saturated (they are dark or pale orange); the optional
+chroma rule (`min_chroma`, `min_chroma_ratio`) keeps only pixels with CIE chroma C* >= max(min_chroma,
+min_chroma_ratio * (L* + 16)), a test that shade does not change (docs/methods.md). Optionally Otsu's
+threshold on L* over the candidates and their surroundings keeps the brighter, fruit-like class, and fixed a*/b* intervals then drop leaf and branch colours (seed 002). Opening
 removes specks, closing bridges small gaps, connected components within an area window become
 detections. Each detection's mask is its component with holes filled (a specular highlight is
 unsaturated and would otherwise be a hole), every hole by default, or only those under
@@ -11,6 +13,11 @@ about 1 for a whole round fruit, lower for merged or ragged blobs. Touching frui
 where the outline pinches (`split_touching`), and where one fruit hides part of another behind it, along
 the depth steps at the front fruit's outline (`split_depth_edges`).
 
+A frame whose long side exceeds `working_long_side_px` (default 1280) is thresholded and cleaned at that
+size; boxes and masks are mapped back to the full frame, and every pixel option stays in full-frame
+pixels. Masks are full-frame (Detections.mask), but allocated with np.zeros: only the rows of each box are
+ever committed to memory. `max_detections` keeps the largest blobs when there are more.
+
 Seed 002's shape steps are options, off by default: the 1-D stalk filter (`stalk_filter`) before the
 components, and the four moment-ellipse tests after them. Fruit that fail the tests are kept and
 flagged shape_rejected; a sizer can refit the same ellipse from the detection's mask.
@@ -18,6 +25,7 @@ flagged shape_rejected; a sizer can refit the same ellipse from the detection's 
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from typing import Annotated
@@ -33,6 +41,7 @@ from fieldsize_builtin._color_ranges import ColorRange, Degrees, Unit
 from fieldsize_builtin._common import moment_ellipse
 from fieldsize_builtin.detectors._depth_split import split_at_depth_edges
 
+log = logging.getLogger("fieldsize")
 LabChroma = Annotated[float, Field(ge=-128.0, le=127.0)]
 AreaPx = Annotated[int, Field(ge=1, le=10_000_000)]
 _OTSU_CONTEXT_PX = 31  # how far around the candidates Otsu looks for background, in full-frame pixels
@@ -138,13 +147,32 @@ def fill_holes(mask: np.ndarray, max_area_px: float | None) -> np.ndarray:
     return mask | holes * np.uint8(255)
 
 
+def chroma_mask(lab: np.ndarray, min_chroma: float | None, min_ratio: float | None) -> np.ndarray:
+    """uint8 mask (255 = pass) of the pixels of an OpenCV 8-bit Lab image with C* >= max(min_chroma,
+    min_ratio * (L* + 16)).
+
+    OpenCV stores L* * 255 / 100, a* + 128 and b* + 128. Dimming the light by a factor f scales L* + 16,
+    a* and b* alike by f^(1/3) (CIE 1976 above L* = 8), so the ratio C* / (L* + 16) is the same in sun and
+    shade: it tells a dark-orange brown from a shaded orange fruit, which a fixed C* threshold cannot.
+    """
+    lab = lab.astype(np.float32)
+    lightness, a, b = cv2.split(lab)
+    chroma = cv2.magnitude(a - 128.0, b - 128.0)
+    limit = np.full(lightness.shape, 0.0 if min_chroma is None else float(min_chroma), np.float32)
+    if min_ratio is not None:
+        limit = np.maximum(limit, (lightness * np.float32(100.0 / 255.0) + 16.0) * np.float32(min_ratio))
+    return (chroma >= limit).view(np.uint8) * np.uint8(255)
+
+
 def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) -> list[np.ndarray]:
     """Split a blob of touching round fruit into one mask per fruit (distance transform, power diagram).
 
     Each fruit is a maximum of the distance to the blob's outline. Two maxima are different fruit when
-    the outline pinches between them: the distance along the segment joining them dips below
-    `neck_ratio` times the smaller maximum. An elongated single fruit has no such dip and stays whole.
-    Returns [mask] when there is nothing to split.
+    the outline pinches between them: the distance along the segment joining them, which must stay inside
+    the blob, dips below `neck_ratio` times the smaller maximum. An elongated single fruit has no such dip
+    and stays whole. The fruit kept are the most maxima that are pairwise different fruit (amid three
+    touching fruit the blob is thickest at the middle, a maximum that joins them all). Returns [mask] when
+    there is nothing to split.
     """
     roi = mask.astype(np.uint8)
     dist = cv2.distanceTransform(roi, cv2.DIST_L2, 5)
@@ -158,20 +186,28 @@ def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) ->
                   np.clip(np.rint(centres[:, 0]).astype(int), 0, dist.shape[1] - 1)]
     strong = values >= 0.4 * values.max()  # ridge points of an irregular blob are not fruit centres
     centres, values = centres[strong], values[strong]
-    accepted: list[int] = []
     t = np.linspace(0.0, 1.0, 25)[:, None]
-    for i in np.argsort(-values):
-        separate = True
-        for j in accepted:
+    count = len(values)
+    separable = np.zeros((count, count), bool)
+    for i in range(count):
+        for j in range(i):
             line = np.rint(centres[i] + t * (centres[j] - centres[i])).astype(int)
             neck = dist[line[:, 1], line[:, 0]].min()
             # Touching fruit join through a narrow neck; a path that leaves the blob (two points on a
             # crescent left by a leaf) or that does not narrow (one fruit) is no reason to split.
-            if neck == 0 or neck >= neck_ratio * min(values[i], values[j]):
-                separate = False
-                break
-        if separate:
-            accepted.append(int(i))
+            separable[i, j] = separable[j, i] = 0 < neck < neck_ratio * min(values[i], values[j])
+    # The most centres that are pairwise separable: greedily by depth, from each centre in turn. Amid three
+    # or more touching fruit the blob is thickest at the gap between them (closed, filled): that maximum
+    # joins every fruit, and starting from it alone would keep the cluster whole.
+    order = np.argsort(-values)
+    accepted: list[int] = []
+    for seed in order:
+        chosen = [int(seed)]
+        for i in order:
+            if i != seed and separable[i, chosen].all():
+                chosen.append(int(i))
+        if len(chosen) > len(accepted):
+            accepted = chosen
     if len(accepted) < 2:
         return [mask]
     # Each pixel goes to the centre of smallest power |p - c|^2 - r^2: for overlapping circles the
@@ -236,6 +272,24 @@ class ColorDetector:
             None,
             description="Also accept green-stage fruit in this HSV range, e.g. {hue_deg: [70, 100]}; off by "
             "default because green fruit and foliage overlap.",
+        )
+        min_chroma: float | None = Field(
+            None,
+            ge=0.0,
+            le=150.0,
+            description="Keep only candidates with CIE chroma C* = sqrt(a*^2 + b*^2) of at least this: drops "
+            "grey, and with min_chroma_ratio brown (HSV calls dark orange saturated; its chroma is low). "
+            "None = off (default); the tomato-d435 profile uses 20.",
+        )
+        min_chroma_ratio: float | None = Field(
+            None,
+            ge=0.0,
+            le=5.0,
+            description="Keep only candidates with C* >= this * (L* + 16), a chroma that scales with lightness. "
+            "Shade leaves C* / (L* + 16) unchanged (both scale with the cube root of the light), so a shaded "
+            "fruit passes where it passes in the sun; brown, tan, sand, wood and soil lie at 0.25-0.65, ripe "
+            "red fruit at 1.0-1.4, orange and yellow-orange at 0.75-0.95, breaker tomatoes about 0.6. None = "
+            "off (default); the tomato-d435 profile uses 0.55 (keeps breakers), 0.7 also drops reddish browns.",
         )
         otsu_lightness: bool = Field(
             False,
@@ -318,11 +372,36 @@ class ColorDetector:
         max_area_px: int = Field(
             150_000, ge=1, le=10_000_000, description="Largest component area kept, in pixels."
         )
+        areas_at_fx: float | None = Field(
+            None,
+            gt=0.0,
+            le=100_000.0,
+            description="min_area_px and max_area_px are for a colour camera of this focal length in pixels (a "
+            "D435 at 640x480: 615); a frame of another focal length scales them by (fx / areas_at_fx)^2, as the "
+            "image area of one fruit at one distance grows. None = the areas are used as given.",
+        )
         downscale: int = Field(
             1,
             ge=1,
             le=4,
-            description="Threshold and clean an image this many times smaller (faster, boxes and masks coarser).",
+            description="Threshold and clean an image at least this many times smaller (faster, boxes and masks "
+            "coarser).",
+        )
+        working_long_side_px: int | None = Field(
+            1280,
+            ge=64,
+            le=100_000,
+            description="Threshold and clean an image whose long side is longer than this at a reduced scale "
+            "with this long side (a 4000x3000 photo at 1280x960); boxes and masks are mapped back to full "
+            "resolution, and every pixel option (kernels, areas, widths) stays in full-frame pixels. None = "
+            "always full resolution (or `downscale`).",
+        )
+        max_detections: int | None = Field(
+            None,
+            ge=1,
+            le=100_000,
+            description="Keep at most this many detections per frame, the largest masks (a 12 MP frame's full-frame "
+            "masks take 12 MB each once copied downstream). None = no limit.",
         )
         edge_margin_px: int = Field(
             0, ge=0, le=100, description="Flag edge_cut when a box comes within this many pixels of the border."
@@ -344,13 +423,28 @@ class ColorDetector:
         self.config = config
         ranges = [*config.ranges, *([config.green_range] if config.green_range else [])]
         self._bounds = [b for r in ranges for b in r.bounds()]
-        s = config.downscale
+        self._chroma_bounds = self._lab_chroma_bounds()
+        self._set_scale(float(config.downscale))
+        self._area_scale = 1.0
+        self._warned_cap = False
+
+    def _set_scale(self, s: float) -> None:
+        """Kernels and pixel limits for a mask `s` times smaller than the frame."""
+        config = self.config
+        self._scale = s
         self._open = _ellipse_kernel(config.open_px / s) if config.open_px else None
         self._close = _ellipse_kernel(config.close_px / s) if config.close_px else None
         self._otsu_context = _ellipse_kernel(_OTSU_CONTEXT_PX / s)
-        self._chroma_bounds = self._lab_chroma_bounds()
         self._stalk_px = round(config.stalk_filter_px / s)
         self._hole_limit_px = None if config.fill_holes_px is None else config.fill_holes_px / (s * s)
+
+    def _working_scale(self, shape: tuple[int, int]) -> float:
+        """How many times smaller than the frame the colour mask is made: `downscale`, or more for a large frame."""
+        s = float(self.config.downscale)
+        limit = self.config.working_long_side_px
+        if limit is not None and max(shape) > limit * s:
+            s = max(shape) / limit
+        return s
 
     def _lab_chroma_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
         """cv2.inRange bounds on OpenCV's 8-bit Lab, which stores a* + 128 and b* + 128 (L* * 255 / 100)."""
@@ -368,9 +462,12 @@ class ColorDetector:
         mask = cv2.inRange(hsv, *self._bounds[0])
         for low, high in self._bounds[1:]:
             mask |= cv2.inRange(hsv, low, high)
-        if not (self.config.otsu_lightness or self._chroma_bounds is not None) or not mask.any():
+        chroma_rule = self.config.min_chroma is not None or self.config.min_chroma_ratio is not None
+        if not (self.config.otsu_lightness or self._chroma_bounds is not None or chroma_rule) or not mask.any():
             return mask
         lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2Lab)
+        if chroma_rule:
+            mask &= chroma_mask(lab, self.config.min_chroma, self.config.min_chroma_ratio)
         if self.config.otsu_lightness:
             # Otsu over the candidates and their surroundings separates bright fruit from the darker
             # background around it (seed 002 thresholds L* in a box twice the fruit's size).
@@ -402,13 +499,19 @@ class ColorDetector:
         """Raw depth on the mask's pixel grid (the centre sample of each downscaled pixel), or None."""
         if not self.config.split_depth_edges:
             return None
-        s = self.config.downscale
-        depth = frame.depth[s // 2 :: s, s // 2 :: s][: mask_shape[0], : mask_shape[1]]
+        h, w = frame.shape
+        mh, mw = mask_shape
+        if (mh, mw) == (h, w):
+            depth = frame.depth
+        else:  # the frame pixel under each mask pixel's centre: raw values, never mixed across a depth step
+            rows = np.minimum(((np.arange(mh) + 0.5) * (h / mh)).astype(np.intp), h - 1)
+            cols = np.minimum(((np.arange(mw) + 0.5) * (w / mw)).astype(np.intp), w - 1)
+            depth = frame.depth[np.ix_(rows, cols)]
         return depth if depth.any() else None
 
     def _split(self, roi: np.ndarray, depth_mm: np.ndarray | None, solidity: float, scale: float) -> list[np.ndarray]:
         """One component's mask as one mask per fruit: cut at depth steps, then where the outline pinches."""
-        min_area = self.config.min_area_px / (scale * scale)
+        min_area = self.config.min_area_px * self._area_scale / (scale * scale)
         parts = [roi]
         if depth_mm is not None:
             parts = split_at_depth_edges(roi, depth_mm, min_area, self.config.depth_jump_mm,
@@ -433,7 +536,8 @@ class ColorDetector:
         h, w = full_shape
         sy, sx = h / mask.shape[0], w / mask.shape[1]
         area = stats[1:, cv2.CC_STAT_AREA] * (sx * sy)
-        keep = np.flatnonzero((area >= self.config.min_area_px) & (area <= self.config.max_area_px)) + 1
+        low, high = self.config.min_area_px * self._area_scale, self.config.max_area_px * self._area_scale
+        keep = np.flatnonzero((area >= low) & (area <= high)) + 1
         out = []
         for label in keep:
             x, y, bw, bh = (int(v) for v in stats[label, :4])
@@ -476,15 +580,28 @@ class ColorDetector:
     def detect(self, frame: Frame) -> Detections:
         rgb = frame.color
         h, w = frame.shape
-        s = self.config.downscale
+        s = self._working_scale((h, w))
+        if s != self._scale:
+            self._set_scale(s)
+        reference = self.config.areas_at_fx
+        self._area_scale = 1.0 if reference is None else (frame.intrinsics.fx / reference) ** 2
         if s > 1:
-            rgb = cv2.resize(rgb, (w // s, h // s), interpolation=cv2.INTER_AREA)
+            rgb = cv2.resize(rgb, (max(1, int(w / s)), max(1, int(h / s))), interpolation=cv2.INTER_AREA)
         mask = self._clean(self._colour_mask(rgb))
         components = self._components(mask, (h, w), self._depth(frame, mask.shape), frame.depth_mm_per_unit)
+        cap = self.config.max_detections
+        if cap is not None and len(components) > cap:
+            if not self._warned_cap:
+                self._warned_cap = True
+                log.warning("warning: color detector: %d blobs in frame %d, kept the largest %d (max_detections); "
+                            "later frames over the limit are not reported", len(components), frame.index, cap)
+            largest = sorted(np.argsort([-int(c.mask.sum()) for c in components], kind="stable")[:cap])
+            components = [components[i] for i in largest]
         n = len(components)
         if n == 0:
             return Detections.empty()
         xyxy = np.array([c.box for c in components], np.float64)
+        # np.zeros commits memory only for the pages written: each mask costs about its box's rows, not h * w.
         masks = np.zeros((n, h, w), bool)
         for i, c in enumerate(components):
             x1, y1, x2, y2 = c.box

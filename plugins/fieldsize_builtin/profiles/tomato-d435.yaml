@@ -8,11 +8,20 @@ detector:
     class_name: tomato
     ranges:
       - {hue_deg: [330, 60], saturation: [0.4, 1.0], value: [0.15, 1.0]}   # red (ripe) to yellow-orange (breaker)
+    # Tan, sand, soil, bark, cork and grey pass that HSV box (HSV calls dark or pale orange saturated) but have
+    # little CIE chroma: keep C* >= max(20, 0.55 (L* + 16)); the ratio is the same in sun and shade. Ripe and
+    # half-ripe tomatoes measure 0.8-1.4, breakers about 0.6, tan/sand/soil/bark 0.25-0.5. Reddish browns (dead
+    # leaves, reddish wood, 0.55-0.7) overlap breakers and are left to the depth check; 0.7 rejects them too
+    # when breakers need not be found (docs/methods.md, "Colour detector").
+    min_chroma: 20
+    min_chroma_ratio: 0.55
     open_px: 3
     close_px: 7
     min_area_px: 150
+    areas_at_fx: 615        # the areas are for a D435 at 640x480; a 1920x1080 frame (fx 1380) scales them by 5
     split_touching: true    # touching fruit become one detection each
     split_depth_edges: true # a fruit hiding part of another: cut the blob at the depth step
+    max_detections: 100     # the largest 100 blobs: bounds the full-frame masks (12 MB each at 12 MP)
 sampler:
   name: spheroid-cap
   options:
