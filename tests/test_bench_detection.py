@@ -85,3 +85,33 @@ def test_the_apple_orchard_profile_finds_most_labelled_apples(shared_data: Path,
     assert apple.true_positives + apple.false_negatives == 38
     assert apple.recall >= 0.7 and apple.precision >= 0.75
     assert apple.f1 > tomato.f1 + 0.3
+
+
+def test_a_mosaic_puts_the_small_photos_in_one_large_frame_with_their_labels(tmp_path: Path) -> None:
+    photos = tmp_path / "photos"
+    _photos(photos)
+    profile = tmp_path / "red.yaml"
+    profile.write_text(COLOUR_PROFILE)
+    (score,) = score_profiles(photos, photos, [str(profile)], [], 0.5, (640, 400))
+    assert score.images == 1 and score.per_image[0][0] == "mosaic 640x400"
+    assert (score.true_positives, score.false_positives, score.false_negatives) == (3, 0, 1)
+    with pytest.raises(SourceError, match="small enough"):
+        score_profiles(photos, photos, [str(profile)], [], 0.5, (200, 100))
+
+
+def test_the_command_scores_a_profile_and_refuses_a_bad_mosaic(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from fieldsize.cli.app import app
+
+    photos = tmp_path / "photos"
+    _photos(photos)
+    profile = tmp_path / "red.yaml"
+    profile.write_text(COLOUR_PROFILE)
+    report = tmp_path / "detection.md"
+    runner = CliRunner()
+    done = runner.invoke(app, ["bench", "detection", str(photos), "-p", str(profile), "--write", str(report)])
+    assert done.exit_code == 0, done.output
+    assert "| red-discs | color | 3 | 3 | 0 | 1 |" in report.read_text()
+    bad = runner.invoke(app, ["bench", "detection", str(photos), "-p", str(profile), "--mosaic", "big"])
+    assert bad.exit_code != 0 and "WIDTHxHEIGHT" in bad.output

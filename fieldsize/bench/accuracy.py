@@ -60,7 +60,10 @@ class ScenarioResult:
 
 
 def synth_recording(scenario: str, seed: int, frames: int | None) -> Path:
-    path = cache_dir() / "bench" / f"{scenario}-s{seed}-n{frames or 'default'}.db3"
+    from fieldsize.synth.scenarios import RANDOM_SCENES_VERSION
+
+    version = f"-v{RANDOM_SCENES_VERSION}" if scenario == "random" else ""  # it still changes; never reuse an old one
+    path = cache_dir() / "bench" / f"{scenario}-s{seed}-n{frames or 'default'}{version}.db3"
     if not (path.is_file() and path.with_suffix(".truth.csv").is_file()):
         from fieldsize.synth import generate
 
@@ -97,8 +100,11 @@ def evaluate_recording(
     samplers: dict[str, Any],
     sizers: dict[str, Any],
     results: dict[tuple[str, str], MethodResult],
+    seen: list[tuple[int, np.ndarray]] | None = None,
 ) -> tuple[int, int]:
-    """Add one recording's errors to each (sampler, sizer) in `results`. Returns (frames, truth fruit)."""
+    """Add one recording's errors to each (sampler, sizer) in `results`. Returns (frames, truth fruit).
+
+    `seen`, when given, gets (frame index, detection boxes xyxy) of every frame."""
     truth = read_truth(recording.with_suffix(".truth.csv"))
     by_sampler: dict[str, list[str]] = {}
     for sampler_name, sizer_name in results:
@@ -109,6 +115,8 @@ def evaluate_recording(
             frames += 1
             detections = detector.detect(frame)
             n = len(detections)
+            if seen is not None:
+                seen.append((frame.index, np.asarray(detections.xyxy, float).reshape(-1, 4)))
             t = truth.get(frame.index)
             if t is not None:
                 keep = t["visible_fraction"] >= MIN_VISIBLE
@@ -134,14 +142,11 @@ def evaluate_recording(
     return frames, truth_fruit
 
 
-def run_accuracy(
-    scenarios: dict[str, tuple[int | None, tuple[int, ...]]],
-    methods: list[tuple[str, str]] | None = None,
-    profile_name: str = "tomato-d435",
-    progress: Any = None,
-) -> tuple[list[ScenarioResult], dict[str, str]]:
-    """Score methods (default: every runnable sampler x sizer) on each scenario's recordings, with the
-    detector of `profile_name`, so that every method sees the same detections a survey would."""
+def load_methods(
+    methods: list[tuple[str, str]] | None, profile_name: str
+) -> tuple[Any, dict[str, Any], dict[str, Any], list[tuple[str, str]], dict[str, str]]:
+    """(detector of `profile_name`, samplers, sizers, (sampler, sizer) pairs, skipped plugins and why);
+    the pairs default to every runnable sampler x sizer."""
     prof, _ = profiles.load(profile_name)
     detector = registry.load("detectors", prof.detector.name, prof.detector.options, "detector.options")
     samplers, skipped = default_plugins("samplers")
@@ -153,6 +158,18 @@ def run_accuracy(
         samplers.setdefault(s, registry.load("samplers", s))
         sizers.setdefault(z, registry.load("sizers", z))
     skipped = {k: v for k, v in skipped.items() if not any(k in m for m in methods)}
+    return detector, samplers, sizers, methods, skipped
+
+
+def run_accuracy(
+    scenarios: dict[str, tuple[int | None, tuple[int, ...]]],
+    methods: list[tuple[str, str]] | None = None,
+    profile_name: str = "tomato-d435",
+    progress: Any = None,
+) -> tuple[list[ScenarioResult], dict[str, str]]:
+    """Score methods (default: every runnable sampler x sizer) on each scenario's recordings, with the
+    detector of `profile_name`, so that every method sees the same detections a survey would."""
+    detector, samplers, sizers, methods, skipped = load_methods(methods, profile_name)
     out = []
     for scenario, (frames, seeds) in scenarios.items():
         results = {(s, z): MethodResult(s, z) for s, z in methods}

@@ -13,7 +13,7 @@ import platform
 import tempfile
 import time
 from collections import Counter, defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -79,6 +79,7 @@ class SurveyedRow:
     true_size: dict[int, tuple[float, float]]  # truth fruit -> (height, width) mm
     detection_errors: list[float]  # height and width of every sized detection on a truth fruit, estimate - truth
     stats: SurveyStats
+    detections: list[dict] = field(default_factory=list)  # detections.csv rows
 
 
 def survey_row(recording: Path, profile_name: str, out_dir: Path) -> SurveyedRow:
@@ -107,13 +108,20 @@ def survey_row(recording: Path, profile_name: str, out_dir: Path) -> SurveyedRow
                 detection_errors += [h - cols["height_mm"][t], w - cols["width_mm"][t]]
     votes = track_votes(truth, detections, MIN_IOU)
     owners = [fruit_owner(list(f.track_ids) or [f.fruit_id], votes) for f in fruits]
-    return SurveyedRow(truth, fruits, owners, true_size, detection_errors, stats)
+    return SurveyedRow(truth, fruits, owners, true_size, detection_errors, stats, detections)
 
 
 def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
     recording = synth_recording("row", seed, frames)
     with tempfile.TemporaryDirectory(prefix="fieldsize-count-") as tmp:
-        row = survey_row(recording, profile_name, Path(tmp))
+        return count_recording(recording, seed, profile_name, Path(tmp))[0]
+
+
+def count_recording(recording: Path, seed: int, profile_name: str, out_dir: Path,
+                    keep_detections: bool = False) -> tuple[CountResult, SurveyedRow, list[dict]]:
+    """Survey a synth recording into `out_dir` and count its fused fruit against the truth:
+    (the count, the surveyed row, its detections.csv rows if `keep_detections` else [])."""
+    row = survey_row(recording, profile_name, out_dir)
     truth, fruits, owners, true_size, stats = row.truth, row.fruits, row.owners, row.true_size, row.stats
     stages = seeable_stages(profile_name)
     seen: Counter = Counter()
@@ -134,7 +142,7 @@ def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
             error = value - truth_value
             fused_errors.append(error)
             covered.append(abs(error) <= ci95)
-    return CountResult(
+    result = CountResult(
         seed=seed, truth_fruit=len(all_fruit), detectable=len(detectable), counted=len(fruits),
         sized=sum(f.sized for f in fruits), found=len(per_truth),
         duplicates=sum(n - 1 for n in per_truth.values()), unmatched=sum(o is None for o in owners),
@@ -142,6 +150,7 @@ def count_row(seed: int, frames: int, profile_name: str) -> CountResult:
         detection_size_rmse=_rms(row.detection_errors), fused_size_rmse=_rms(fused_errors),
         sized_on_truth=len(fused_errors) // 2, ci95_coverage=float(np.mean(covered)) if covered else float("nan"),
     )
+    return result, row, row.detections if keep_detections else []
 
 
 def _rms(errors: list[float]) -> float:

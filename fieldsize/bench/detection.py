@@ -21,7 +21,7 @@ from fieldsize import profile as profiles
 from fieldsize import registry
 from fieldsize.errors import SourceError
 from fieldsize.evaluate import match
-from fieldsize.types import CameraIntrinsics, Frame
+from fieldsize.types import CameraIntrinsics, Detections, Frame
 
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 
@@ -81,13 +81,44 @@ def photo_frames(folder: Path) -> list[Frame]:
     return frames
 
 
+def mosaic(frames: list[Frame], truths: list[Detections], size: tuple[int, int]) -> tuple[Frame, Detections]:
+    """The photos that fit side by side at native resolution in one grey frame of `size` (width, height), and
+    their labels moved with them: small fruit in a large frame, as a 1920x1080 camera sees a tree."""
+    w, h = size
+    canvas = np.full((h, w, 3), 114, np.uint8)
+    boxes, x, y, row = [], 0, 0, 0
+    for frame, truth in sorted(zip(frames, truths), key=lambda p: -p[0].shape[0]):
+        ph, pw = frame.shape
+        if pw > w or ph > h / 2:
+            continue  # a large photo would leave no room: the point is many small fruit
+        if x + pw > w:
+            x, y, row = 0, y + row, 0
+        if y + ph > h:
+            continue
+        canvas[y : y + ph, x : x + pw] = frame.color
+        boxes.append(truth.xyxy + [x, y, x, y])
+        x, row = x + pw, max(row, ph)
+    if not boxes:
+        raise SourceError(f"no photo is small enough to tile a {w}x{h} mosaic")
+    xyxy = np.concatenate(boxes)
+    n = len(xyxy)
+    truth = Detections(xyxy, np.ones(n), np.zeros(n, np.int64), np.full(n, "fruit", dtype=object))
+    intrinsics = CameraIntrinsics(w, h, float(w), float(w), (w - 1) / 2, (h - 1) / 2)
+    return Frame(0, 0.0, canvas, np.zeros((h, w), np.uint16), 0.001, intrinsics, name=f"mosaic {w}x{h}"), truth
+
+
 def score_profiles(
-    images: Path, labels: Path, profile_names: list[str], classes: list[str], min_iou: float
+    images: Path, labels: Path, profile_names: list[str], classes: list[str], min_iou: float,
+    mosaic_size: tuple[int, int] | None = None,
 ) -> list[DetectionScore]:
-    """Each profile's detector on every photo, against the labels (only `classes` of them, if given)."""
+    """Each profile's detector on every photo (or on one mosaic of them), against the labels (only
+    `classes` of them, if given)."""
     frames = photo_frames(images)
     truth = registry.load("detectors", "labels", {"path": str(labels), "classes": classes}, "--labels")
     expected = [truth.detect(frame) for frame in frames]
+    if mosaic_size is not None:
+        tiled, tiled_truth = mosaic(frames, expected, mosaic_size)
+        frames, expected = [tiled], [tiled_truth]
     scores = []
     for name in profile_names:
         prof, _ = profiles.load(name)
@@ -107,14 +138,14 @@ def _fmt(v: float) -> str:
     return "-" if not np.isfinite(v) else f"{v:.3f}"
 
 
-def markdown(scores: list[DetectionScore], images: Path, min_iou: float, command: str) -> str:
+def markdown(scores: list[DetectionScore], images: Path, min_iou: float, command: str, title: str = "Detection benchmark") -> str:
     labelled = scores[0].true_positives + scores[0].false_negatives if scores else 0
     lines = [
-        "# Detection benchmark",
+        f"# {title}",
         "",
         f"`{command}`",
         "",
-        f"{scores[0].images if scores else 0} photos in `{images.name}`, {labelled} labelled fruit; a detection "
+        f"{scores[0].images if scores else 0} image(s) from `{images.name}`, {labelled} labelled fruit; a detection "
         f"counts when it matches a label one-to-one at IoU >= {min_iou}. Colour only: no depth, so no depth "
         f"check. Machine: {platform.machine()}, {os.cpu_count()} cores; time is of detect() alone.",
         "",

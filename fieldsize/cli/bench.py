@@ -57,6 +57,10 @@ def accuracy(
         typer.Option("--method", "-m", help="SAMPLER+SIZER, repeatable (default: every sampler x sizer)."),
     ] = None,
     profile: Annotated[str, typer.Option("--profile", "-p", help="Profile whose detector all methods share.")] = DEFAULT_PROFILE,
+    random: Annotated[int, typer.Option(
+        "--random", min=0, help="Also score N randomised scenes (synth `random`, seeds 0..N-1) and report each "
+        "figure's mean, sd and range over them; the fixed scenes then run only if --scenario names them.")] = 0,
+    random_frames: Annotated[int, typer.Option("--random-frames", min=1, help="Frames per randomised scene.")] = 3,
     write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
 ) -> None:
     """RMSE and bias of X, Y, Z, height and width per method, location rate and ms per fruit."""
@@ -64,7 +68,7 @@ def accuracy(
     from fieldsize.errors import ConfigError
     from fieldsize.synth import SCENARIOS
 
-    names = scenario or list(DEFAULT_SCENARIOS)
+    names = scenario or ([] if random else list(DEFAULT_SCENARIOS))
     unknown = [s for s in names if s not in SCENARIOS]
     if unknown:
         raise ConfigError(f"unknown scenario {', '.join(unknown)}; scenarios: {', '.join(SCENARIOS)}")
@@ -80,8 +84,20 @@ def accuracy(
                 raise ConfigError(f"--method '{m}': expected SAMPLER+SIZER, e.g. kmeans-planar+depth-contour")
             sampler_name, sizer_name = m.split("+", 1)
             pairs.append((sampler_name, sizer_name))
-    results, skipped = run_accuracy(plan, pairs, profile, progress=lambda what: err_console.print(f"scoring {what} ..."))
-    report = markdown(results, skipped, _command_line(), profile)
+    def progress(what: str) -> None:
+        err_console.print(f"scoring {what} ...")
+
+    results, skipped = run_accuracy(plan, pairs, profile, progress=progress) if plan else ([], {})
+    if not random:
+        _emit(markdown(results, skipped, _command_line(), profile), write)
+        return
+    from fieldsize.bench.random_scenes import accuracy_markdown, run_random_accuracy
+
+    randomised = run_random_accuracy(random, random_frames, pairs, profile, progress=progress)
+    report = accuracy_markdown(randomised, results, _command_line(), profile)
+    if results:
+        report += "\n" + markdown(results, skipped, _command_line(), profile).replace(
+            "# Accuracy of the location and sizing methods", "# The fixed scenes of the same command", 1)
     _emit(report, write)
 
 
@@ -91,16 +107,30 @@ def counting(
     seeds: Annotated[list[int] | None, typer.Option("--seed", help="Row seeds (default 0-5).")] = None,
     frames: Annotated[int, typer.Option("--frames", "-n", min=10, help="Frames per row recording.")] = 300,
     profile: Annotated[str, typer.Option("--profile", "-p", help="Profile with a tracker.")] = DEFAULT_PROFILE,
+    random: Annotated[int, typer.Option(
+        "--random", min=0, help="Also count N randomised scenes (synth `random`, seeds 0..N-1) and report each "
+        "figure's mean, sd and range over them; the row seeds then run only if --seed names them.")] = 0,
+    random_frames: Annotated[int, typer.Option("--random-frames", min=3, help="Frames per randomised scene.")] = 10,
     write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
 ) -> None:
     """Fruit counted in fruits.csv against the synthetic row's truth (found, duplicates, unmatched)."""
     from fieldsize.bench.counting import count_row, markdown
 
     results = []
-    for seed in seeds or list(range(6)):
+    for seed in seeds or ([] if random else list(range(6))):
         err_console.print(f"counting row seed {seed} ...")
         results.append(count_row(seed, frames, profile))
-    report = markdown(results, frames, profile, _command_line())
+    if not random:
+        _emit(markdown(results, frames, profile, _command_line()), write)
+        return
+    from fieldsize.bench.random_scenes import counting_markdown, run_random_counting
+
+    scenes = run_random_counting(random, random_frames, profile,
+                                 progress=lambda what: err_console.print(f"counting {what} ..."))
+    report = counting_markdown(scenes, results, random_frames, profile, _command_line())
+    if results:
+        report += "\n" + markdown(results, frames, profile, _command_line()).replace(
+            "# Counting fruit on a row", "# The fixed rows of the same command", 1)
     _emit(report, write)
 
 
@@ -123,3 +153,31 @@ def export(
     with tempfile.TemporaryDirectory(prefix="fieldsize-export-") as tmp:
         check = check_export(chosen, frames, profile, Path(tmp), out)
     _emit(markdown(check, chosen, frames, profile, _command_line()), write)
+
+
+@app.command("detection")
+@handle_errors
+def detection(
+    images: Annotated[Path, typer.Argument(help="A folder of photos (jpg, png, ...).", exists=True, file_okay=False)],
+    labels: Annotated[Path | None, typer.Option("--labels", help="Their labels: YOLO, COCO, VOC or CSV (default: the photos' folder).")] = None,
+    profile: Annotated[list[str] | None, typer.Option("--profile", "-p", help="Profile whose detector is scored; repeatable.")] = None,
+    classes: Annotated[list[str] | None, typer.Option("--class", help="Score only labels of this class; repeatable.")] = None,
+    iou: Annotated[float, typer.Option("--iou", min=0.05, max=0.95, help="Least IoU of a match.")] = 0.5,
+    mosaic: Annotated[str | None, typer.Option("--mosaic", metavar="WxH", help="Score one WxH frame holding the small photos side by side at native size (small fruit in a large frame).")] = None,
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """Precision, recall and F1 of profiles' detectors on labelled photos (colour only, no depth check)."""
+    from fieldsize.bench.detection import markdown, score_profiles
+    from fieldsize.errors import ConfigError
+
+    size = None
+    if mosaic is not None:
+        try:
+            w, h = (int(v) for v in mosaic.lower().split("x"))
+        except ValueError:
+            raise ConfigError(f"--mosaic '{mosaic}': expected WIDTHxHEIGHT, e.g. 1920x1080") from None
+        if not (64 <= w <= 20000 and 64 <= h <= 20000):
+            raise ConfigError(f"--mosaic '{mosaic}': width and height must be 64-20000 pixels")
+        size = (w, h)
+    scores = score_profiles(images, labels or images, profile or [DEFAULT_PROFILE], classes or [], iou, size)
+    _emit(markdown(scores, images, iou, _command_line()), write)

@@ -11,6 +11,15 @@ from fieldsize.cli.edge import console, err_console, handle_errors
 from fieldsize.errors import ConfigError
 
 
+def _size(text: str | None) -> tuple[int | None, int | None]:
+    if text is None:
+        return None, None
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise ConfigError(f"--size: expected WIDTHxHEIGHT (e.g. 1280x720), got '{text}'")
+    return int(parts[0]), int(parts[1])
+
+
 def _triple_mm(text: str) -> tuple[float, float, float]:
     try:
         values = tuple(float(v) for v in text.split(","))
@@ -23,10 +32,12 @@ def _triple_mm(text: str) -> tuple[float, float, float]:
 
 @handle_errors
 def synth_command(
-    scenario: Annotated[str, typer.Argument(help="lab, field, row, wall, board or ground.")],
+    scenario: Annotated[str, typer.Argument(help="lab, field, row, wall, board, ground or random.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="The .db3 recording to write (truth CSV and scene JSON beside it).")],
     frames: Annotated[int | None, typer.Option("--frames", "-n", min=1, help="Number of frames (default: the scenario's).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same recording.")] = 0,
+    size: Annotated[str | None, typer.Option(
+        "--size", help="WIDTHxHEIGHT of both streams (default 640x480; `random` draws one per seed).")] = None,
     focal_error_pct: Annotated[
         float, typer.Option(help="Fault: the colour fx, fy WRITTEN to the recording are this % off.")] = 0.0,
     depth_scale_error_pct: Annotated[
@@ -46,6 +57,7 @@ def synth_command(
 
     faults = CameraFaults(1.0 + focal_error_pct / 100.0, 1.0 + depth_scale_error_pct / 100.0,
                           _triple_mm(registration_error_mm))
+    width, height = _size(size)
     mount = None
     if (height_mm, pitch_deg, roll_deg) != (None, None, None):
         default = MountPose()
@@ -57,7 +69,8 @@ def synth_command(
         console=err_console, transient=True,
     ) as bar:
         task = bar.add_task("synth", total=frames)
-        result = generate(scenario, out, frames=frames, seed=seed, faults=faults, mount=mount,
+        result = generate(scenario, out, frames=frames, seed=seed, width=width, height=height, faults=faults,
+                          mount=mount,
                           progress=lambda done, total: bar.update(task, completed=done, total=total))
     console.print(f"wrote {result.frames} frames, {result.fruit} fruit: {result.recording}")
     console.print(f"ground truth: {result.truth}")

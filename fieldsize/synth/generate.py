@@ -47,6 +47,14 @@ class _Geometry:
     depth: dm.PreparedDepth
 
 
+def image_size(scenario: str, seed: int, width: int | None = None, height: int | None = None) -> tuple[int, int]:
+    """The colour and depth size `generate` renders: as given, else the scenario's draw for the seed, else 640x480."""
+    sizes = SCENARIOS[scenario].sizes
+    if width is None and height is None and sizes:
+        width, height = sizes[int(np.random.default_rng([seed, 2]).integers(len(sizes)))]
+    return (640 if width is None else int(width)), (480 if height is None else int(height))
+
+
 def output_paths(out: Path) -> tuple[Path, Path, Path]:
     """(recording, truth CSV, scene JSON) for a requested output path."""
     out = Path(out)
@@ -66,7 +74,11 @@ def _render_geometry(scene: Scene, spheres: np.ndarray, pose: Pose, rig: Rig, ra
     if length > 1:
         colour = cv2.blur(colour, (length, 1))
     depth_pose = pose.compose(rig.depth_to_color)
-    depth_view = render(scene.objects, depth_pose, rig.depth, rays[1], spheres)
+    seen_by_depth = [o for o in scene.objects if not (isinstance(o, Backdrop) and not o.depth_visible)]
+    if len(seen_by_depth) < len(scene.objects):  # a sky: no depth there, and no mixed pixels at its edges
+        depth_view = render(seen_by_depth, depth_pose, rig.depth, rays[1], bounding_spheres(seen_by_depth))
+    else:
+        depth_view = render(scene.objects, depth_pose, rig.depth, rays[1], spheres)
     specular = specular_map(depth_view, scene.lighting, depth_pose.world_to_camera()[0])
     curved = {i: roi for i, roi in depth_view.rois.items() if not isinstance(depth_view.objects[i], Backdrop)}
     prepared = dm.prepare(model, depth_view.z, depth_view.ids, curved, specular, rig.depth.fx)
@@ -89,8 +101,8 @@ def generate(
     out: Path,
     frames: int | None = None,
     seed: int = 0,
-    width: int = 640,
-    height: int = 480,
+    width: int | None = None,
+    height: int | None = None,
     progress: Callable[[int, int], None] | None = None,
     depth_model: dm.DepthModel | None = None,
     faults: CameraFaults | None = None,
@@ -98,7 +110,9 @@ def generate(
 ) -> GenerateResult:
     """Write `<out>.db3` (colour and depth streams), `<out>.truth.csv` and `<out>.scene.json`.
 
-    The same scenario, seed, size and frame count give the same truth bytes and the same pixels.
+    The same scenario, seed, size and frame count give the same truth bytes and the same pixels. Without a
+    width and height the size is 640x480, or, for a scenario with `sizes` (random), one of them drawn from
+    the seed.
     `faults` makes the camera wrong on purpose (see `CameraFaults`); `mount` places the camera above the
     ground in the scenarios that take one (wall, ground).
     """
@@ -108,6 +122,7 @@ def generate(
     count = spec.default_frames if frames is None else int(frames)
     if count < 1:
         raise ConfigError(f"frames: must be at least 1, got {count}")
+    width, height = image_size(scenario, seed, width, height)
     if width < 64 or height < 48:
         raise ConfigError(f"size: at least 64x48 pixels, got {width}x{height}")
     if mount is not None and not spec.mountable:
@@ -119,6 +134,8 @@ def generate(
     rig = d435_rig(width, height)
     written = faults.written_rig(rig)
     build = partial(spec.build, mount=mount) if spec.mountable else spec.build
+    if spec.seeded:
+        build = partial(build, seed=seed)
     scene = build(np.random.default_rng([seed, 0]), count, rig)
     rays = (Rays.of(rig.color), Rays.of(rig.depth))
     spheres = bounding_spheres(scene.objects)

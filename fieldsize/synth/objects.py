@@ -229,6 +229,7 @@ class Backdrop:
     axis1: np.ndarray
     texture: PlaneTexture
     half_extent_mm: tuple[float, float] | None = None
+    depth_visible: bool = True  # False: the depth camera finds nothing there (sky: no texture, out of range)
     kind = "backdrop"
 
     @cached_property

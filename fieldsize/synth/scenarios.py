@@ -1,13 +1,15 @@
-"""The scenes: a controlled lab, a plant in the field, a camera driven along a row, and the calibration
-targets: a depth wall, a ChArUco board, the ground under a mounted camera.
+"""The scenes: a controlled lab, a plant in the field, a camera driven along a row, randomised hard scenes
+(`random`: brown or sky backgrounds, harsh light, touching fruit, fruit-coloured distractors), and the
+calibration targets: a depth wall, a ChArUco board, the ground under a mounted camera.
 
 Each builder takes a random generator, the frame count and the rig (and, where `Scenario.mountable`, a
-`MountPose` keyword) and returns a `Scene`: static world objects (mm; x right, y down, z away from the camera
-at the start) and the colour camera's pose per frame.
+`MountPose` keyword; where `Scenario.seeded`, the seed) and returns a `Scene`: static world objects (mm;
+x right, y down, z away from the camera at the start) and the colour camera's pose per frame.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,10 +19,22 @@ import numpy as np
 
 from fieldsize.synth import plants
 from fieldsize.synth.mount import MOUNT_TO_SCENE, MountPose
-from fieldsize.synth.objects import Backdrop, Fruit, SceneObject
+from fieldsize.synth.objects import Backdrop, Fruit, SceneObject, Stem
 from fieldsize.synth.rig import Pose, Rig
 from fieldsize.synth.shading import Lighting
-from fieldsize.synth.texture import charuco_plate, foliage, plain_board, soil, speckle_target
+from fieldsize.synth.texture import (
+    bark,
+    brown_soil,
+    charuco_plate,
+    dead_leaves,
+    foliage,
+    painted,
+    plain_board,
+    sand,
+    sky,
+    soil,
+    speckle_target,
+)
 
 FPS = 30
 
@@ -48,6 +62,9 @@ class Scenario:
     default_frames: int
     build: Callable[..., Scene]  # (rng, frames, rig), plus mount=MountPose | None where mountable
     mountable: bool = False
+    # Colour/depth sizes (width, height) drawn per seed when `generate` is given none; None: 640x480.
+    sizes: tuple[tuple[int, int], ...] | None = None
+    seeded: bool = False  # build also takes seed=int (to cycle through its variants)
 
 
 def _light(x: float, y: float, z: float, ambient: float, diffuse: float,
@@ -406,6 +423,239 @@ def _board_pose(rng: np.random.Generator, rig: Rig, half: tuple[float, float], c
     return rotation, middle - rotation @ centre
 
 
+# Randomised scenes (issue 10): every seed draws its background, light, fruit, clusters, distractors and
+# image size, none of them chosen to suit the methods. Static camera; the truth lists the fruit only.
+
+RANDOM_SCENES_VERSION = 5  # bump on any change to what a seed draws (benchmark caches are keyed on it)
+RANDOM_BACKGROUNDS = ("soil", "bark", "dead_leaves", "sand", "sky")
+RANDOM_LIGHTS = ("sun", "shade", "night_flash")
+RANDOM_SIZES = ((640, 480), (848, 480), (1280, 720), (1920, 1080))  # the D435 colour modes
+# Tomato types: (height range, width range) in mm, cherry to beefsteak; plum is taller than wide.
+TOMATO_TYPES: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "cherry": ((22.0, 32.0), (22.0, 34.0)),
+    "cocktail": ((32.0, 45.0), (34.0, 48.0)),
+    "round": ((45.0, 70.0), (50.0, 80.0)),
+    "plum": ((55.0, 80.0), (38.0, 52.0)),
+    "beefsteak": ((55.0, 75.0), (80.0, 105.0)),
+}
+# Flat painted things in fruit colours (a crate, a board, a tarp): NOT fruit and never in the truth.
+DISTRACTOR_COLOURS: dict[str, tuple[float, float, float]] = {
+    "orange": (0.90, 0.45, 0.10), "red": (0.75, 0.13, 0.08), "yellow-orange": (0.92, 0.62, 0.15),
+    "rust": (0.62, 0.25, 0.10),
+}
+WOOD_RGB = (0.45, 0.32, 0.20)
+RANDOM_FRUIT_Z_MM = (300.0, 1000.0)  # fruit centres: the default tomato profile's working range
+SKY_Z_MM = 40000.0  # far beyond the depth camera's range; the depth camera sees nothing there
+
+
+def _random_lighting(rng: np.random.Generator, kind: str) -> tuple[Lighting, float]:
+    """(lighting, exposure): sun = strong directional, high contrast; shade = low, flat and bluish;
+    night_flash = a flash beside the lens and nothing else (the background is darkened separately)."""
+    if kind == "sun":
+        light = _light(rng.uniform(-1.0, 1.0), rng.uniform(-1.0, -0.2), rng.uniform(-1.0, 0.3),
+                       rng.uniform(0.06, 0.18), rng.uniform(0.95, 1.3), (1.0, 0.97, 0.90))
+        return light, float(rng.uniform(0.9, 1.1))
+    if kind == "shade":
+        light = _light(rng.uniform(-0.5, 0.5), rng.uniform(-1.0, -0.5), rng.uniform(-0.8, -0.2),
+                       rng.uniform(0.30, 0.45), rng.uniform(0.08, 0.2), (0.80, 0.90, 1.10))
+        return light, float(rng.uniform(0.85, 1.15))
+    light = _light(rng.normal(0.0, 0.04), -0.08 + rng.normal(0.0, 0.03), -1.0, 0.02, rng.uniform(0.9, 1.1),
+                   (1.0, 0.98, 0.95))
+    return light, 1.0
+
+
+def _darkened(texture: Any, factor: float) -> Any:
+    return type(texture)(texture.image * np.float32(factor), texture.origin_mm, texture.mm_per_px)
+
+
+def _random_background(rng: np.random.Generator, kind: str, night: bool) -> tuple[Backdrop, dict[str, Any]]:
+    """The far surface: ground seen obliquely (soil, dead leaves, sand), a bark wall, or sky beyond depth range."""
+    if kind == "sky":
+        texture = sky(rng, (3.2 * SKY_Z_MM, 2.4 * SKY_Z_MM), mm_per_px=100.0)
+        if night:
+            texture = _darkened(texture, 0.03)
+        plane = dataclasses.replace(_backdrop(SKY_Z_MM, texture), depth_visible=False)  # no depth at all there
+        return plane, {"background": kind, "background_z_mm": SKY_Z_MM, "tilt_deg": 0.0}
+    if kind == "bark":
+        z, tilt = rng.uniform(1400.0, 2500.0), math.radians(rng.uniform(-20.0, 20.0))  # nearest edge > 1.15 m
+        normal = np.array([math.sin(tilt), 0.0, math.cos(tilt)])
+        axis1 = np.array([math.cos(tilt), 0.0, -math.sin(tilt)])
+        size = (1.3 * z / math.cos(tilt) + 600.0, 1.0 * z + 600.0)
+        texture = bark(rng, size)
+    else:  # the ground, tilted back so that the bottom of the image is nearer
+        z, tilt = rng.uniform(1500.0, 3000.0), math.radians(rng.uniform(0.0, 40.0))
+        normal, axis1 = np.array([0.0, math.sin(tilt), math.cos(tilt)]), np.array([1.0, 0.0, 0.0])
+        size = (1.3 * z + 600.0, 1.2 * z / math.cos(tilt) + 600.0)
+        maker = {"soil": brown_soil, "dead_leaves": dead_leaves, "sand": sand}[kind]
+        texture = maker(rng, size)
+    if night:  # flash fall-off: the background gets (0.7 m / its distance)^2 of the light on a fruit at 0.7 m
+        texture = _darkened(texture, float(np.clip((700.0 / z) ** 2, 0.03, 0.5)))
+    plane = Backdrop(np.array([0.0, 0.0, z]), normal, axis1, texture)
+    return plane, {"background": kind, "background_z_mm": float(z), "tilt_deg": math.degrees(tilt)}
+
+
+def _directional_radius(f: Fruit, direction: np.ndarray) -> float:
+    """Distance from the centre to the surface of an upright spheroid along a unit direction."""
+    a, b = f.radii
+    return float(1.0 / math.sqrt((direction[0] ** 2 + direction[2] ** 2) / a**2 + direction[1] ** 2 / b**2))
+
+
+def _tomato(rng: np.random.Generator, centre: np.ndarray, kind: str) -> Fruit:
+    heights, widths = TOMATO_TYPES[kind]
+    stage = str(rng.choice(list(plants.STAGES)))  # every ripeness stage, equally often
+    return plants.make_tomato(rng, 0, centre, stage, height_mm=rng.uniform(*heights), width_mm=rng.uniform(*widths))
+
+
+def _fits(rig: Rig, f: Fruit, margin: float) -> tuple[float, float, float, float] | None:
+    """The fruit's box (with room for its stalk) when it lies wholly inside the image, else None."""
+    x1, y1, x2, y2 = _view_box(rig, f)
+    y1 -= 25.0 * rig.color.fy / f.center[2]
+    w, h = rig.color.width, rig.color.height
+    return (x1, y1, x2, y2) if x1 > margin and y1 > margin and x2 < w - 1 - margin and y2 < h - 1 - margin else None
+
+
+def _random_fruit(rng: np.random.Generator, rig: Rig) -> tuple[list[Fruit], list[list[int]]]:
+    """Single fruit apart in the image, and 0-3 clusters of 2-4 fruit touching each other (side by side, or
+    one a little behind another); sizes from cherry to beefsteak, centres 300-1000 mm away."""
+    margin = 0.01 * rig.color.width
+    types = list(TOMATO_TYPES)
+    fruit: list[Fruit] = []
+    boxes: list[tuple[float, float, float, float]] = []
+    groups: list[list[int]] = []
+    n_clusters = int(rng.integers(1, 4)) if rng.random() < 0.7 else 0
+    for _ in range(60 * n_clusters):
+        if len(groups) == n_clusters:
+            break
+        z = rng.uniform(RANDOM_FRUIT_Z_MM[0] + 60.0, RANDOM_FRUIT_Z_MM[1])
+        members = [_tomato(rng, _random_point(rng, rig, (0.15, 0.85), z), str(rng.choice(types)))]
+        for _ in range(int(rng.integers(1, 4))):
+            anchor = members[int(rng.integers(len(members)))]
+            theta = math.radians(rng.uniform(-60.0, 60.0) + 180.0 * (rng.random() < 0.5))
+            phi = math.radians(rng.uniform(-30.0, 30.0))
+            direction = np.array([math.cos(theta) * math.cos(phi), math.sin(theta) * math.cos(phi), math.sin(phi)])
+            probe = _tomato(rng, anchor.center, str(rng.choice(types)))
+            gap = _directional_radius(anchor, direction) + _directional_radius(probe, direction) + 0.3
+            candidate = dataclasses.replace(probe, center=anchor.center + gap * direction)
+            others = [m for m in members if m is not anchor]
+            if plants.clear_of_fruit(candidate.center, max(candidate.radii), others, gap_mm=0.5):
+                members.append(candidate)
+        if len(members) < 2 or min(m.center[2] - max(m.radii) for m in members) < RANDOM_FRUIT_Z_MM[0] - 20.0:
+            continue
+        member_boxes = [_fits(rig, m, margin) for m in members]
+        if any(b is None for b in member_boxes):
+            continue
+        if any(_overlap(b, o, margin) for b in member_boxes for o in boxes):  # type: ignore[arg-type]
+            continue
+        groups.append(list(range(len(fruit), len(fruit) + len(members))))
+        fruit += members
+        boxes += member_boxes  # type: ignore[arg-type]
+    singles = int(rng.integers(4, 11))
+    for _ in range(2000):
+        if len(fruit) - sum(len(g) for g in groups) == singles:
+            break
+        candidate = _tomato(rng, np.zeros(3), str(rng.choice(types)))
+        z = rng.uniform(RANDOM_FRUIT_Z_MM[0] + max(candidate.radii), RANDOM_FRUIT_Z_MM[1])
+        candidate = dataclasses.replace(candidate, center=_random_point(rng, rig, (0.0, 1.0), z))
+        box = _fits(rig, candidate, margin)
+        if box is None or any(_overlap(box, o, 2 * margin) for o in boxes):
+            continue
+        fruit.append(candidate)
+        boxes.append(box)
+    fruit = [dataclasses.replace(f, fruit_id=i + 1) for i, f in enumerate(fruit)]
+    return fruit, [[i + 1 for i in g] for g in groups]
+
+
+def _clipped_box(rig: Rig, obj: SceneObject) -> list[float] | None:
+    x1, y1, x2, y2 = _view_box(rig, obj)
+    w, h = rig.color.width - 1, rig.color.height - 1
+    if x2 < 0 or y2 < 0 or x1 > w or y1 > h:
+        return None
+    return [float(np.clip(x1, 0, w)), float(np.clip(y1, 0, h)), float(np.clip(x2, 0, w)), float(np.clip(y2, 0, h))]
+
+
+def _hides_fruit(rig: Rig, obj: SceneObject, nearest_mm: float, fruit: list[Fruit]) -> bool:
+    """Whether `obj` overlaps a fruit in the image without being wholly behind it (it would hide or touch it)."""
+    box = _view_box(rig, obj)
+    return any(_overlap(box, _view_box(rig, f)) and nearest_mm < f.center[2] + max(f.radii) + 20.0 for f in fruit)
+
+
+def _random_distractors(rng: np.random.Generator, rig: Rig, fruit: list[Fruit], behind_mm: float,
+                        night: bool) -> tuple[list[SceneObject], list[dict[str, Any]]]:
+    """1-3 fruit-coloured painted plates and 0-2 wooden posts, never in front of a fruit; and their records."""
+    far = min(1800.0, behind_mm - 150.0)
+    objects: list[SceneObject] = []
+    records: list[dict[str, Any]] = []
+    names = list(DISTRACTOR_COLOURS)
+    for _ in range(int(rng.integers(1, 4))):
+        for _ in range(40):
+            half = (rng.uniform(40.0, 230.0), rng.uniform(30.0, 180.0))
+            z = rng.uniform(450.0, far)
+            rotation = _rotation_y(math.radians(rng.uniform(-30, 30))) @ _rotation_x(math.radians(rng.uniform(-30, 30)))
+            normal, axis1 = rotation @ np.array([0.0, 0.0, 1.0]), rotation @ np.array([1.0, 0.0, 0.0])
+            name = names[int(rng.integers(len(names)))]
+            rgb = plants._jitter(rng, DISTRACTOR_COLOURS[name], 0.08)
+            plate = Backdrop(_random_point(rng, rig, (0.05, 0.95), z), normal, axis1,
+                             painted(rng, (2 * half[0], 2 * half[1]), rgb), half_extent_mm=half)
+            corners = [plate.point + sa * half[0] * plate.axis1 + sb * half[1] * plate.axis2
+                       for sa in (-1, 1) for sb in (-1, 1)]
+            nearest = min(c[2] for c in corners)
+            box = _clipped_box(rig, plate)
+            if nearest < 350.0 or box is None or _hides_fruit(rig, plate, nearest, fruit):
+                continue
+            objects.append(plate)
+            records.append({"kind": "painted_plate", "colour": name, "rgb": list(rgb), "z_mm": float(z),
+                            "size_mm": [2 * half[0], 2 * half[1]], "box": box})
+            break
+    for _ in range(int(rng.integers(0, 3))):
+        for _ in range(40):
+            z, radius = rng.uniform(450.0, min(2500.0, behind_mm - 150.0)), rng.uniform(35.0, 75.0)
+            x = (rng.uniform(0.03, 0.97) * rig.color.width - rig.color.cx) / rig.color.fx * z
+            lean = rng.normal(0.0, 0.05) * z
+            colour = plants._jitter(rng, WOOD_RGB, 0.15)
+            post = Stem(np.array([x - lean, -1.5 * z, z]), np.array([x + lean, 1.5 * z, z]), radius, colour)
+            box = _clipped_box(rig, post)
+            if box is None or _hides_fruit(rig, post, z - radius, fruit):
+                continue
+            objects.append(post)
+            records.append({"kind": "wooden_post", "colour": "wood", "rgb": list(colour), "z_mm": float(z),
+                            "size_mm": [2 * radius], "box": box})
+            break
+    if night:  # the flash falls off with distance
+        objects = [_darkened_object(o, float(np.clip((700.0 / r["z_mm"]) ** 2, 0.05, 1.0)))
+                   for o, r in zip(objects, records)]
+    return objects, records
+
+
+def _darkened_object(obj: SceneObject, factor: float) -> SceneObject:
+    if isinstance(obj, Backdrop):
+        return dataclasses.replace(obj, texture=_darkened(obj.texture, factor))
+    assert isinstance(obj, Stem)
+    return dataclasses.replace(obj, albedo=tuple(float(c) * factor for c in obj.albedo))  # type: ignore[arg-type]
+
+
+def build_random(rng: np.random.Generator, frames: int, rig: Rig, seed: int = 0) -> Scene:
+    """A scene drawn at random: background, light, fruit of every stage and size, touching clusters,
+    fruit-coloured distractors and a few leaves; static camera.
+
+    The background cycles with the seed (seed mod 5) and so does the light (seed mod 3), so that any five
+    consecutive seeds show every background, any three every light and any fifteen every pair; all else is
+    drawn from `rng`."""
+    background = RANDOM_BACKGROUNDS[seed % len(RANDOM_BACKGROUNDS)]
+    light_kind = RANDOM_LIGHTS[seed % len(RANDOM_LIGHTS)]
+    night = light_kind == "night_flash"
+    lighting, exposure = _random_lighting(rng, light_kind)
+    backdrop, info = _random_background(rng, background, night)
+    fruit, clusters = _random_fruit(rng, rig)
+    behind = info["background_z_mm"] * (0.7 if background != "sky" else 1.0)  # nearest the background comes
+    distractors, records = _random_distractors(rng, rig, fruit, min(behind, 3000.0), night)
+    with_leaves = background != "sky" or rng.random() < 0.5
+    leaves = _clutter_leaves(rng, rig, fruit, int(rng.integers(0, 12))) if with_leaves else []
+    objects: list[SceneObject] = [backdrop, *distractors, *fruit, *[plants.pedicel(rng, f) for f in fruit], *leaves]
+    info.update(light=light_kind, resolution=[rig.color.width, rig.color.height], clusters=clusters,
+                fruit_in_clusters=sum(len(c) for c in clusters), leaves=len(leaves), distractors=records)
+    return Scene(objects, [Pose.identity()] * frames, lighting, exposure=exposure, info=info)
+
+
 SCENARIOS: dict[str, Scenario] = {
     "lab": Scenario("static camera, 7 tomatoes 300-800 mm away on a plain board, no occlusion (seed 000's lab test)",
                     30, build_lab),
@@ -419,4 +669,8 @@ SCENARIOS: dict[str, Scenario] = {
                       "one pose per frame, for intrinsics and registration checks; no fruit", 24, build_board),
     "ground": Scenario("a camera mounted above flat ground (default 800 mm, pitch -15 deg), foliage far ahead, "
                        "for the mount check; no fruit", 10, build_ground, mountable=True),
+    "random": Scenario("static camera, everything drawn per seed: soil, bark, dead leaves, sand or sky behind; sun, "
+                       "shade or night flash; 4-22 tomatoes of every stage, cherry to beefsteak, 300-1000 mm, often "
+                       "in touching clusters; fruit-coloured painted plates and wooden posts that are not fruit; "
+                       "640x480 to 1920x1080", 5, build_random, sizes=RANDOM_SIZES, seeded=True),
 }

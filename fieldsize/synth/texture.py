@@ -121,3 +121,110 @@ def soil(rng: np.random.Generator, size_mm: tuple[float, float], mm_per_px: floa
             tip = (int(x + length * np.sin(angle)), int(y - length * np.cos(angle)))
             cv2.line(img, (int(x), int(y)), tip, green, 1, cv2.LINE_AA)
     return PlaneTexture(np.clip(img, 0, 1), (-size_mm[0] / 2, -size_mm[1] / 2), mm_per_px)
+
+
+# Brown, low-chroma natural backgrounds (display RGB): what a naive HSV fruit detector takes for fruit.
+SOIL_RGB = (0.43, 0.29, 0.18)  # about (110, 75, 45)
+SAND_RGB = (0.75, 0.63, 0.47)  # about (190, 160, 120)
+DEAD_LEAF_RGB = (0.55, 0.35, 0.16)  # about (140, 90, 40)
+BARK_RGB = (0.36, 0.26, 0.18)  # about (92, 66, 46)
+
+
+def _tinted(rng: np.random.Generator, base: tuple[float, float, float], spread: float, count: int) -> np.ndarray:
+    """`count` colours around `base`: a brightness factor each and a little independent channel noise."""
+    return np.clip(np.asarray(base) * rng.uniform(1 - spread, 1 + spread, (count, 1))
+                   + rng.normal(0.0, 0.02, (count, 3)), 0.02, 0.95)
+
+
+def _modulated(img: np.ndarray, rng: np.random.Generator, amount: float,
+               octaves: list[tuple[int, float]]) -> np.ndarray:
+    h, w = img.shape[:2]
+    return img * np.clip(1.0 + amount * value_noise(rng, (h, w), octaves), 0.3, 1.8)[..., None]
+
+
+def _texture(img: np.ndarray, size_mm: tuple[float, float], mm_per_px: float) -> PlaneTexture:
+    return PlaneTexture(np.clip(img, 0, 1).astype(np.float32), (-size_mm[0] / 2, -size_mm[1] / 2), mm_per_px)
+
+
+def brown_soil(rng: np.random.Generator, size_mm: tuple[float, float], mm_per_px: float = 3.0) -> PlaneTexture:
+    """Bare tilled soil, no grass: dark desaturated orange-brown clods, darker furrows and pale stones."""
+    w, h = int(size_mm[0] / mm_per_px), int(size_mm[1] / mm_per_px)
+    base = _tinted(rng, SOIL_RGB, 0.12, 1)[0]
+    img = np.empty((h, w, 3), np.float32)
+    img[:] = base
+    img = _modulated(img, rng, 0.25, [(50, 1.0), (12, 0.7), (3, 0.5)])
+    clods = w * h // 300
+    for colour, (x, y), r in zip(_tinted(rng, SOIL_RGB, 0.3, clods), rng.uniform((0, 0), (w, h), (clods, 2)),
+                                 rng.integers(1, 5, clods)):
+        cv2.circle(img, (int(x), int(y)), int(r), tuple(float(c) for c in colour), -1, cv2.LINE_AA)
+    for _ in range(w * h // 2500):  # stones
+        x, y = rng.uniform((0, 0), (w, h))
+        grey = float(rng.uniform(0.4, 0.65))
+        cv2.circle(img, (int(x), int(y)), int(rng.integers(1, 4)), (grey, grey * 0.93, grey * 0.85), -1, cv2.LINE_AA)
+    return _texture(cv2.GaussianBlur(img, (0, 0), 0.6), size_mm, mm_per_px)
+
+
+def sand(rng: np.random.Generator, size_mm: tuple[float, float], mm_per_px: float = 3.0) -> PlaneTexture:
+    """Pale dry sand with wind ripples and darker grains."""
+    w, h = int(size_mm[0] / mm_per_px), int(size_mm[1] / mm_per_px)
+    img = np.empty((h, w, 3), np.float32)
+    img[:] = _tinted(rng, SAND_RGB, 0.08, 1)[0]
+    yy = np.arange(h, dtype=np.float32)[:, None]
+    xx = np.arange(w, dtype=np.float32)[None, :]
+    wobble = 8.0 * value_noise(rng, (h, w), [(80, 1.0)])
+    ripples = 1.0 + 0.06 * np.sin(2 * np.pi * (yy + 0.2 * xx + wobble) / rng.uniform(12.0, 25.0))
+    img = _modulated(img * ripples[..., None], rng, 0.1, [(40, 1.0), (4, 0.6), (1, 0.5)])
+    return _texture(img, size_mm, mm_per_px)
+
+
+def dead_leaves(rng: np.random.Generator, size_mm: tuple[float, float], mm_per_px: float = 2.5) -> PlaneTexture:
+    """Leaf litter: overlapping leaf-shaped blobs in browns, tans and rust over dark soil gaps."""
+    w, h = int(size_mm[0] / mm_per_px), int(size_mm[1] / mm_per_px)
+    img = np.empty((h, w, 3), np.float32)
+    img[:] = (0.20, 0.14, 0.09)
+    leaf_px = 65.0 / mm_per_px
+    count = int(1.6 * w * h / (leaf_px * leaf_px * 0.5))
+    palette = np.array([DEAD_LEAF_RGB, (0.62, 0.45, 0.25), (0.45, 0.26, 0.12), (0.58, 0.30, 0.12), (0.40, 0.32, 0.20)])
+    picks = palette[rng.integers(0, len(palette), count)]
+    colours = np.clip(picks * rng.uniform(0.75, 1.2, (count, 1)) + rng.normal(0, 0.025, (count, 3)), 0.02, 0.95)
+    centres = rng.uniform((0, 0), (w, h), size=(count, 2))
+    axes = rng.uniform(0.4, 1.1, size=(count, 1)) * leaf_px * np.array([1.0, 0.5])
+    for (cx, cy), (a, b), angle, colour in zip(centres, axes, rng.uniform(0, 180, count), colours, strict=True):
+        cv2.ellipse(img, (int(cx), int(cy)), (max(int(a), 1), max(int(b), 1)), float(angle), 0, 360,
+                    tuple(float(c) for c in colour), -1, cv2.LINE_AA)
+    img = _modulated(img, rng, 0.18, [(60, 1.0), (10, 0.5)])
+    return _texture(cv2.GaussianBlur(img, (0, 0), 0.7), size_mm, mm_per_px)
+
+
+def bark(rng: np.random.Generator, size_mm: tuple[float, float], mm_per_px: float = 3.0) -> PlaneTexture:
+    """Tree bark or a weathered plank wall: vertical fibres and fissures in grey-brown."""
+    w, h = int(size_mm[0] / mm_per_px), int(size_mm[1] / mm_per_px)
+    img = np.empty((h, w, 3), np.float32)
+    img[:] = _tinted(rng, BARK_RGB, 0.15, 1)[0]
+    fibres = value_noise(rng, (h // 16 + 1, w), [(3, 1.0), (1, 0.5)])
+    fibres = cv2.resize(fibres, (w, h), interpolation=cv2.INTER_LINEAR)
+    img = img * np.clip(1.0 + 0.22 * fibres, 0.3, 1.8)[..., None]
+    fissures = value_noise(rng, (h // 10 + 1, w), [(6, 1.0)])
+    fissures = cv2.resize(fissures, (w, h), interpolation=cv2.INTER_LINEAR)
+    img = np.where((fissures > 1.6)[..., None], img * 0.45, img)
+    return _texture(_modulated(img, rng, 0.15, [(70, 1.0)]), size_mm, mm_per_px)
+
+
+def sky(rng: np.random.Generator, size_mm: tuple[float, float], mm_per_px: float = 40.0) -> PlaneTexture:
+    """A blue sky brightening towards the horizon (the bottom) with soft white clouds."""
+    w, h = int(size_mm[0] / mm_per_px), int(size_mm[1] / mm_per_px)
+    t = np.linspace(0.0, 1.0, h, dtype=np.float32)[:, None, None]
+    top, horizon = np.array([0.35, 0.55, 0.90], np.float32), np.array([0.75, 0.84, 0.95], np.float32)
+    img = np.broadcast_to(top + t * (horizon - top), (h, w, 3)).copy()
+    clouds = np.clip(value_noise(rng, (h, w), [(60, 1.0), (20, 0.5), (6, 0.25)]) - rng.uniform(0.3, 1.2), 0.0, 1.0)
+    img += clouds[..., None] * (np.array([0.95, 0.95, 0.96], np.float32) - img)
+    return _texture(img, size_mm, mm_per_px)
+
+
+def painted(rng: np.random.Generator, size_mm: tuple[float, float], colour: tuple[float, float, float],
+            mm_per_px: float = 4.0) -> PlaneTexture:
+    """A flat painted surface (a crate, a board, a tarp): one fruit-like colour with faint wear."""
+    w, h = max(int(size_mm[0] / mm_per_px), 2), max(int(size_mm[1] / mm_per_px), 2)
+    img = np.empty((h, w, 3), np.float32)
+    img[:] = colour
+    return _texture(_modulated(img, rng, 0.05, [(12, 1.0), (2, 0.3)]), size_mm, mm_per_px)
