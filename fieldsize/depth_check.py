@@ -37,7 +37,15 @@ RADIUS_SHARE = 0.25  # the step must exceed this share of the fruit's radius (a 
 MIN_PIXELS = 12  # fewer valid depth pixels inside: not enough to judge
 SECTORS = 16  # angular sectors of the outline, each judged on its own
 MIN_SECTORS = 4  # fewer sectors with depth on both sides of the outline: not enough to judge
+# Calling a detection flat takes more: depth on both sides of half its outline. Where the colour mask stops
+# short of the fruit (its shadowed underside) and the sky gives no depth elsewhere, the few sectors left see
+# the fruit's own surface run on.
+MIN_SECTORS_FLAT = 8
 MIN_SECTOR_PIXELS = 3
+# A sector's outer band says what lies behind only where most of it has depth: against the sky (no depth) a
+# stereo camera still reports a rim of the fruit's own depth a pixel or two past its outline (edge
+# fattening), which would read as no step at all.
+MIN_OUTER_VALID_SHARE = 0.5
 BAND_GAP_PX = 2.0  # the bands start this far off the outline (mixed pixels, edge fattening)
 BAND_SHARE = 0.15  # band width, as a share of the region's radius (at least 3 px)
 # A surface whose fitted curvature is below this share of a sphere's of the detection's radius is not
@@ -84,7 +92,7 @@ class DepthCheck:
         step = max(o.noise_sigmas * sigma, RADIUS_SHARE * radius)
         behind = float(np.mean(steps > step))
         if behind < o.min_behind_share:
-            return Flag.NOT_FRUIT | Flag.FLAT
+            return Flag.NOT_FRUIT | Flag.FLAT if steps.size >= MIN_SECTORS_FLAT else Flag.DEPTH_UNCHECKED
         if not _convex(region, depth, window, frame.intrinsics, front, radius, sigma, o.noise_sigmas):
             return Flag.NOT_FRUIT | Flag.NOT_CONVEX
         return Flag.NONE
@@ -128,7 +136,8 @@ def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
     radius_px = float(inside_px.max())
     band = _band_px(radius_px)
     inner = (inside_px >= BAND_GAP_PX) & (inside_px < BAND_GAP_PX + band) & (depth > 0)
-    outer = (outside_px >= BAND_GAP_PX) & (outside_px < BAND_GAP_PX + band) & (depth > 0)
+    outer_all = (outside_px >= BAND_GAP_PX) & (outside_px < BAND_GAP_PX + band)
+    outer = outer_all & (depth > 0)
     centre = rows.mean(), cols.mean()
 
     def sectors(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -136,7 +145,11 @@ def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
         angle = np.arctan2(r - centre[0], c - centre[1])
         return np.minimum(((angle + np.pi) / (2 * np.pi) * SECTORS).astype(int), SECTORS - 1), depth[r, c]
 
-    steps = _sector_medians(*sectors(outer)) - _sector_medians(*sectors(inner))
+    outer_sector, outer_depth = sectors(outer)
+    valid_share = np.bincount(outer_sector, minlength=SECTORS) / np.maximum(
+        np.bincount(sectors(outer_all)[0], minlength=SECTORS), 1)
+    outside = np.where(valid_share >= MIN_OUTER_VALID_SHARE, _sector_medians(outer_sector, outer_depth), np.nan)
+    steps = outside - _sector_medians(*sectors(inner))
     return steps[np.isfinite(steps)]
 
 

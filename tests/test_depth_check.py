@@ -130,6 +130,20 @@ def test_without_depth_the_check_says_it_could_not_tell():
     assert verdicts(make_frame(depth_mm=depth), detections(box_of(centre, 35.0))) == ["depth_unchecked"]
 
 
+def test_a_fruit_against_the_sky_is_unchecked_not_flat():
+    # No depth beyond the fruit but the stereo rim: the fruit's own depth smeared 3 px past its outline.
+    centre = np.array([0.0, 0.0, 600.0])
+    z, hit = sphere_depth_mm(K, centre, 35.0)
+    depth = np.where(hit, z, 0.0)
+    fattened = cv2.dilate(hit.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    depth[fattened & ~hit] = z[hit].max()
+    assert verdicts(make_frame(depth_mm=depth), detections(box_of(centre, 35.0))) == ["depth_unchecked"]
+    beside = np.array([75.0, 0.0, 600.0])  # a second fruit touching it at the same distance, sky elsewhere
+    z2, hit2 = sphere_depth_mm(K, beside, 35.0)
+    depth[hit2] = np.minimum(np.where(depth[hit2] > 0, depth[hit2], np.inf), z2[hit2])
+    assert verdicts(make_frame(depth_mm=depth), detections(box_of(centre, 35.0))) == ["depth_unchecked"]
+
+
 def test_leaves_in_front_of_half_the_outline_do_not_make_a_fruit_flat():
     centre = np.array([0.0, 0.0, 600.0])
     depth, _ = sphere_on_wall_mm(K, centre, 35.0, 700.0)

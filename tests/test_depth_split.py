@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from conftest import make_frame, make_intrinsics
@@ -167,7 +168,13 @@ def test_detector_splits_fruit_hiding_fruit_only_when_asked(downscale: int) -> N
     iou = box_iou(on.xyxy, truth)
     assert sorted(iou.argmax(1)) == [0, 1]
     assert iou.max(1).min() > 0.85
-    assert on.mask.sum() == off.mask.sum()  # the parts share out the blob's pixels
+    assert not (on.mask[0] & on.mask[1]).any() and not (on.mask & ~off.mask[0]).any()  # the parts share the blob
+    background = off.mask[0] & (frame.depth >= 1400)  # the closing took in a few pixels of the wall behind
+    dropped = off.mask[0] & ~on.mask.any(0)
+    # those belong to no fruit: all of them where the mask has the frame's pixels, most on a coarser grid
+    assert background.any() and (dropped & background).sum() >= (0.9 if downscale == 1 else 0.3) * background.sum()
+    near_background = cv2.dilate(background.astype(np.uint8), np.ones((2 * downscale + 1,) * 2, np.uint8)) > 0
+    assert not (dropped & ~near_background).any()  # and nothing else (give or take the mask's coarser grid)
 
 
 def test_detector_with_depth_split_and_no_depth_finds_the_blob() -> None:

@@ -92,18 +92,18 @@ class CompletedSilhouettes:
     """Boxes (pixel-edge coordinates) of each fruit's whole silhouette, and which were partly hidden."""
 
     xyxy: np.ndarray  # (N, 4)
-    occluded: np.ndarray  # (N,) bool: part of the outline was hidden (nearer object or image border)
+    occluded: np.ndarray  # (N,) bool: part of the outline was hidden (nearer object, image border) or runs on
     completed: np.ndarray  # (N,) bool: the hidden part was filled in from an ellipse through the rest
     continuing_fraction: np.ndarray  # (N,) share of the outline where the surface runs on past it
-    visible_fraction: np.ndarray  # (N,) share of the outline where the fruit really ends (1: none hidden)
+    visible_fraction: np.ndarray  # (N,) share of the outline where the fruit really ends (1: none hidden or running on)
 
     @property
     def partial(self) -> np.ndarray:
         """The mask stands for only part of the fruit: hidden and not completed, completed from an ellipse
         through less than MIN_COMPLETABLE of the outline (a guess), or a patch of a surface that runs on
-        past MAX_CONTINUING of its outline."""
+        past MAX_CONTINUING of its outline and could not be completed."""
         guessed = self.occluded & (~self.completed | (self.visible_fraction < MIN_COMPLETABLE))
-        return guessed | (self.continuing_fraction > MAX_CONTINUING)
+        return guessed | ((self.continuing_fraction > MAX_CONTINUING) & ~self.completed)
 
 
 def _outline_edges(
@@ -183,11 +183,14 @@ def complete_silhouettes(
         tol_mm = max(5.0, 0.3 * radius_mm)
         centroid = contour.mean(axis=0)
         true_edge, continues = _outline_edges(depth, mm_per_unit, contour, centroid, fruit_mm, tol_mm, step_px)
-        continuing[i], seen_fraction[i] = continues.mean(), true_edge.mean()
-        if true_edge.mean() >= min_true_fraction:
+        # Where the surface runs on past the outline, the colour gate stopped short of the fruit's edge (its
+        # self-shadowed underside, a blush patch): like a hidden edge, that is no point of the silhouette.
+        ends = true_edge & ~continues
+        continuing[i], seen_fraction[i] = continues.mean(), ends.mean()
+        if ends.mean() >= min_true_fraction:
             continue
         occluded[i] = True
-        points = contour[true_edge].astype(np.float32)
+        points = contour[ends].astype(np.float32)
         if len(points) < min_fit_points:
             continue
         (cx, cy), (d1, d2), angle = cv2.fitEllipseDirect(points)

@@ -15,6 +15,8 @@ D435_BASELINE_MM = 50.0
 D435_SUBPIXEL_PX = 0.08  # rms disparity noise
 MIN_COMPACTNESS = 0.3  # half a fruit is 0.5; a stalk strip ten times as long as wide 0.13
 MIN_OCCLUDING_FRACTION = 0.3  # of a shared border that must be an occluding step for two parts to stay apart
+MAX_FRUIT_MM = 150.0  # the largest fruit: two parts of one fruit seen from the front differ in depth by less
+# than its radius, so parts farther apart in depth than that are never one fruit
 
 
 def stereo_sigma_mm(z_mm: np.ndarray, focal_px: float, baseline_mm: float, subpixel_px: float) -> np.ndarray:
@@ -134,6 +136,7 @@ def split_at_depth_edges(
     subpixel_px: float = D435_SUBPIXEL_PX,
     min_compactness: float = MIN_COMPACTNESS,
     min_occluding_fraction: float = MIN_OCCLUDING_FRACTION,
+    max_fruit_mm: float = MAX_FRUIT_MM,
 ) -> list[np.ndarray]:
     """Split a blob's mask along depth discontinuities; every mask pixel ends in exactly one part.
 
@@ -145,9 +148,13 @@ def split_at_depth_edges(
     at least `min_area_px` pixels and as thick as a small fruit are candidates. Two neighbouring candidates
     join unless one steps straight onto the other (an occluding outline) along at least
     `min_occluding_fraction` of their shared border: the two sides of a stalk across one fruit join, even on
-    a steep rim where they differ in depth. Candidates less compact than `min_compactness` (area over the
-    smallest enclosing circle's; a stalk strip) are not fruit. The rest of the mask (cut lines, crumbs, stalks)
-    goes to the nearest kept part. Returns [mask] when fewer than two parts are kept.
+    a steep rim where they differ in depth; but never two whose median depths differ by more than half of
+    `max_fruit_mm` (the radius of the largest fruit: a fruit in front of a fruit-coloured board or of sunlit
+    soil is not one body with it, whatever their border looks like). Candidates less compact than
+    `min_compactness` (area over the smallest enclosing circle's; a stalk strip) are not fruit. The rest of
+    the mask (cut lines, crumbs, stalks) goes to the nearest kept part, unless it lies farther behind that
+    part than the largest fruit's radius: background seen around a fruit belongs to no part, and a single
+    fruit merged with such background comes back alone. Returns [mask] when there is nothing to cut.
     """
     if mask.sum() < 2 * min_area_px:
         return [mask]
@@ -171,22 +178,41 @@ def split_at_depth_edges(
     np.maximum.at(peak, labels[inside > 0], thickness[inside > 0])
     lut = np.zeros(n, np.int32)
     cores = [k for k in big if peak[k] >= min_thickness and _compactness(labels == k) >= min_compactness]
-    if len(cores) < 2:
+    if not cores:
         return [mask]
     lut[cores] = np.arange(1, len(cores) + 1)
+    core_z = np.array([0.0] + [float(np.median(z[labels == k])) for k in cores])
     parts = _join_across_stalks(lut[labels], len(cores), steps, reach_px=2 * min_thickness,
-                                min_fraction=min_occluding_fraction)
+                                min_fraction=min_occluding_fraction, core_z=core_z, max_gap_mm=max_fruit_mm / 2)
     n_parts = int(parts.max())
-    if n_parts < 2:
-        return [mask]
     owner, _ = _nearest_owner(parts)
+    part_z = np.zeros(n_parts + 1)
+    for k in range(1, n_parts + 1):
+        part_z[k] = float(np.median(z[parts == k]))
+    # A leftover pixel far behind its nearest part belongs to the nearest part at about its depth (a cut line
+    # between two fruit), if there is one; else it is background seen around the fruit, and no part's.
+    stray = mask & (parts == 0) & (z > part_z[owner] + max_fruit_mm / 2)
+    if stray.any():
+        reach = np.full((int(stray.sum()), n_parts), np.inf, np.float32)
+        for k in range(1, n_parts + 1):
+            near_in_depth = np.abs(z[stray] - part_z[k]) <= max_fruit_mm / 2
+            if near_in_depth.any():
+                away = cv2.distanceTransform((parts != k).view(np.uint8), cv2.DIST_L2, 3)[stray]
+                reach[:, k - 1] = np.where(near_in_depth, away, np.inf)
+        closest = np.argmin(reach, axis=1)
+        owner[stray] = np.where(np.isfinite(reach[np.arange(len(closest)), closest]), closest + 1, 0)
     owner = np.where(mask, owner, 0)
-    return [owner == k for k in range(1, n_parts + 1)]
+    if n_parts == 1 and owner.sum() > mask.sum() - min_area_px:
+        return [mask]  # one fruit, nothing worth trimming behind it
+    out = [owner == k for k in range(1, n_parts + 1)]
+    return [p for p in out if p.any()]
 
 
 def _join_across_stalks(parts: np.ndarray, n: int, steps: list[tuple[np.ndarray, np.ndarray]], reach_px: float,
-                        min_fraction: float) -> np.ndarray:
-    """Relabel `parts` (1..n) so that neighbours with no occluding step along most of their border share a label.
+                        min_fraction: float, core_z: np.ndarray | None = None,
+                        max_gap_mm: float = np.inf) -> np.ndarray:
+    """Relabel `parts` (1..n) so that neighbours with no occluding step along most of their border share a label,
+    unless their median depths (`core_z`, indexed by label) differ by more than `max_gap_mm`.
 
     Neighbours are parts whose nearest-part regions touch within `reach_px` of both.
     """
@@ -198,6 +224,8 @@ def _join_across_stalks(parts: np.ndarray, n: int, steps: list[tuple[np.ndarray,
     occluding = occluding + occluding.T
     group = np.arange(n + 1)
     for i, j in zip(*np.nonzero(np.triu(border))):
+        if core_z is not None and abs(core_z[i] - core_z[j]) > max_gap_mm:
+            continue
         if occluding[i, j] < min_fraction * border[i, j]:
             group[group == group[j]] = group[i]
     _, compact = np.unique(group[1:], return_inverse=True)

@@ -520,7 +520,7 @@ class ColorDetector:
             return parts
         min_radius = np.sqrt(min_area / np.pi)
         out = []
-        solidities = [solidity] if len(parts) == 1 else _solidity_behind(parts, depth_mm)
+        solidities = [solidity] if len(parts) == 1 and parts[0] is roi else _solidity_behind(parts, depth_mm)
         for part, part_solidity in zip(parts, solidities):
             if part_solidity < self.config.split_solidity:
                 out.extend(split_touching(part, min_radius, self.config.split_neck_ratio))
@@ -548,11 +548,12 @@ class ColorDetector:
                 cv2.drawContours(roi, [outline], -1, 1, thickness=cv2.FILLED)  # fills holes (highlights)
             solidity = _outline_solidity(outline)
             roi_depth = None if depth is None else depth[y : y + bh, x : x + bw] * np.float32(mm_per_unit)
-            parts = self._split(roi.astype(bool), roi_depth, solidity, max(sx, sy))
-            if len(parts) > 1:
+            whole = roi.astype(bool)
+            parts = self._split(whole, roi_depth, solidity, max(sx, sy))
+            if len(parts) > 1 or parts[0] is not whole:  # split, or background behind one fruit trimmed off
                 out.extend(self._part(part, x, y, sx, sy, full_shape) for part in parts)
                 continue
-            out.append(self._scaled(roi.astype(bool), (x, y, bw, bh), solidity, sx, sy, full_shape))
+            out.append(self._scaled(whole, (x, y, bw, bh), solidity, sx, sy, full_shape))
         return out
 
     @staticmethod
