@@ -101,6 +101,41 @@ def test_side_by_side_fruit_at_one_depth_are_not_split() -> None:
     assert split_at_depth_edges(mask, depth, min_area_px=150, min_jump_mm=15.0, noise_sigmas=6.0) == [mask]
 
 
+def test_a_fruit_merged_with_sunlit_soil_far_behind_comes_out_alone() -> None:
+    # Orange soil 1.5 m behind the fruit passes the colour gate in ragged patches around it: one blob. No
+    # soil patch is a fruit-shaped part, but none of it lies within a fruit's depth of the fruit either.
+    depth, owner = _spheres((120, 160), [(70, 60, 700.0, 30.0)])
+    fruit = owner == 0
+    rng = np.random.default_rng(5)
+    soil = (rng.random(fruit.shape) < 0.55) & ~fruit
+    soil = cv2.morphologyEx(soil.astype(np.uint8), cv2.MORPH_OPEN, np.ones((2, 2), np.uint8)) > 0
+    ring = cv2.dilate(fruit.astype(np.uint8), np.ones((25, 25), np.uint8)) > 0
+    mask = fruit | (soil & ring)
+    depth = np.where(fruit, depth, 2200.0)
+    (alone,) = split_at_depth_edges(mask, depth, min_area_px=150, min_jump_mm=15.0, noise_sigmas=6.0)
+    assert (alone & fruit).sum() >= 0.97 * fruit.sum() and (alone & ~fruit).sum() <= 0.02 * fruit.sum()
+    assert box_iou(_box(alone)[None], _box(fruit)[None])[0, 0] > 0.9
+
+
+def test_a_fruit_hanging_in_front_of_a_fruit_coloured_board_is_never_joined_to_it() -> None:
+    # A red fruit 0.3 m in front of an orange crate; their shared border need not show one clean step: here
+    # mixed pixels ramp from the fruit's rim to the crate over 5 px, each a step, so the cut between them is
+    # 5 px wide and no pixel of the fruit steps straight onto the crate. But no one fruit spans 0.3 m of depth.
+    depth, owner = _spheres((120, 200), [(70, 60, 700.0, 30.0)])
+    fruit = owner == 0
+    board = np.zeros(fruit.shape, bool)
+    board[20:110, 95:190] = True
+    mask = fruit | board
+    rim = float(depth[fruit].max())
+    away = cv2.distanceTransform((~fruit).view(np.uint8), cv2.DIST_L2, 3)
+    ramp = rim + (1000.0 - rim) * np.clip(away / 6.0, 0.0, 1.0)
+    depth = np.where(fruit, depth, np.where(board, ramp, 0.0))
+    parts = split_at_depth_edges(mask, depth, min_area_px=150, min_jump_mm=15.0, noise_sigmas=6.0)
+    assert len(parts) == 2
+    front = max(parts, key=lambda p: (p & fruit).sum())
+    assert box_iou(_box(front)[None], _box(fruit)[None])[0, 0] > 0.9
+
+
 def _stalk(depth: np.ndarray, mask: np.ndarray, columns: slice, z_mm: float) -> tuple[np.ndarray, np.ndarray]:
     """A stalk 8 px wide running top to bottom in front of the blob, fruit-coloured enough to be in the mask."""
     depth, mask = depth.copy(), mask.copy()

@@ -151,6 +151,24 @@ def test_a_colour_patch_on_a_fruit_is_a_partial_view_and_the_whole_fruit_is_not(
     assert NOT_FOR_SIZE & Flag.PARTIAL
 
 
+def test_a_shadowed_underside_missing_from_the_mask_is_completed_from_the_lit_outline():
+    # Sun from above: the colour gate misses the dark lower third of the fruit, where its surface runs on
+    # past the mask. The rest of the outline steps back to the wall: the ellipse through it is the fruit.
+    fruit = (0.0, 0.0, 600.0, 35.0, 35.0)
+    frame, dets = frame_and_detections([fruit], noise_mm=0.5, seed=4)
+    radius_px = INTR.fx * 35.0 / 600.0
+    lit = dets.mask[0] & (np.arange(INTR.height)[:, None] < INTR.cy + 0.35 * radius_px)
+    ys, xs = np.nonzero(lit)
+    top = Detections(np.array([[xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]], float), np.ones(1), np.zeros(1),
+                     ["fruit"], mask=lit[None])
+    whole = complete_silhouettes(frame, top)
+    assert whole.continuing_fraction[0] > 0.2 and whole.completed[0] and not whole.partial[0]
+    assert whole.xyxy[0, 3] - whole.xyxy[0, 1] == pytest.approx(dets.wh[0, 1], rel=0.08)  # an ellipse through an arc
+    samples, m = measure(frame, top, "spheroid-cap", "surface-corrected", depth_offset_mm=0.0)
+    assert not samples.flags[0] & Flag.PARTIAL and samples.flags[0] & Flag.OCCLUDED
+    assert m.height_mm[0] == pytest.approx(70.0, rel=0.08) and m.width_mm[0] == pytest.approx(70.0, rel=0.05)
+
+
 def test_silhouette_angles_match_a_sphere():
     sphere = (0.0, 0.0, 500.0, 40.0, 40.0)
     _, dets = frame_and_detections([sphere])

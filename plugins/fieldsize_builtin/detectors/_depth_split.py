@@ -169,7 +169,7 @@ def split_at_depth_edges(
     inside = (mask & ~_cut(steps, mask.shape)).view(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(inside, connectivity=4, ltype=cv2.CV_32S)
     big = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= min_area_px) + 1
-    if len(big) < 2:
+    if not big.size:
         return [mask]
     # A fruit's part is big and thick; a stalk in front of a fruit is cut out as a thin strip, which is not.
     min_thickness = 0.5 * np.sqrt(min_area_px / np.pi)
