@@ -21,6 +21,12 @@ sampler:
     depth_offset_mm: 4.2
 sizer:
   name: surface-corrected
+# Is each box a fruit at all (docs/methods.md, the depth check)? Apples and oranges are 40-120 mm across;
+# what fails is flagged not_fruit, kept in detections.csv and left out of the sizes.
+depth_check:
+  enabled: true
+  distance_mm: [150, 2500]
+  size_mm: [35, 130]
 recording:
   rerun: true
   jpeg_quality: 85
