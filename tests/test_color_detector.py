@@ -191,6 +191,37 @@ def test_too_many_blobs_are_cut_to_the_largest_with_a_warning(caplog):
     assert len(det) == 2 and "kept the largest 2 (max_detections)" in caplog.text
 
 
+def test_growing_the_chroma_rule_keeps_a_pale_rim_but_no_pale_patch_of_its_own():
+    # A ripe fruit with a pale orange rim (ratio about 0.5, under the profile's 0.55) and, apart, a disc
+    # of that same pale orange.
+    pale = (200, 140, 95)
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    color[discs((480, 640), [(200, 240, 40)])] = pale
+    color[discs((480, 640), [(200, 240, 30)])] = FRUIT["ripe tomato"]
+    color[discs((480, 640), [(450, 240, 40)])] = pale
+    options = {"split_touching": False, "split_depth_edges": False}
+    strict = profile_detector(**options).detect(make_frame(color))
+    grown = profile_detector(grow_chroma_ratio=0.4, **options).detect(make_frame(color))
+    assert len(strict) == len(grown) == 1  # the pale disc alone never passes
+    assert strict.xyxy[0].tolist() == pytest.approx([170, 210, 231, 271], abs=2)  # the red core only
+    assert grown.xyxy[0].tolist() == pytest.approx([160, 200, 241, 281], abs=2)  # the whole fruit
+
+
+def test_a_fruit_merged_with_a_huge_background_blob_is_cut_out_not_dropped():
+    # Orange-brown soil fills most of the frame 2 m behind a fruit at 0.6 m: one colour blob far over
+    # max_area_px. With depth, the blob is cut and the fruit kept; without depth, it is too large to trust.
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FRUIT["half-ripe tomato"]
+    fruit = discs((480, 640), [(320, 240, 40)])
+    color[fruit] = FRUIT["ripe tomato"]
+    depth = np.where(fruit, 600, 2600).astype(np.uint16)
+    det = profile_detector(max_area_px=50_000).detect(make_frame(color, depth))
+    assert len(det) == 1 and det.xyxy[0].tolist() == pytest.approx([280, 200, 361, 281], abs=2)
+    flat = profile_detector(max_area_px=50_000).detect(make_frame(color, np.zeros((480, 640), np.uint16)))
+    assert len(flat) == 0
+
+
 def test_max_detections_keeps_the_largest():
     color, _ = patches_frame(list(FRUIT.values()))
     color[discs((480, 640), [(50, 300, 40)])] = FRUIT["ripe tomato"]

@@ -164,6 +164,15 @@ def chroma_mask(lab: np.ndarray, min_chroma: float | None, min_ratio: float | No
     return (chroma >= limit).view(np.uint8) * np.uint8(255)
 
 
+def _hysteresis(strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
+    """The connected regions of `weak` (uint8 masks, strong within weak) that hold a pixel of `strong`."""
+    n, labels = cv2.connectedComponents(weak, connectivity=8, ltype=cv2.CV_32S)
+    keep = np.zeros(n, bool)
+    keep[labels[strong > 0]] = True
+    keep[0] = False
+    return keep[labels].view(np.uint8) * np.uint8(255)
+
+
 def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) -> list[np.ndarray]:
     """Split a blob of touching round fruit into one mask per fruit (distance transform, power diagram).
 
@@ -290,6 +299,14 @@ class ColorDetector:
             "fruit passes where it passes in the sun; brown, tan, sand, wood and soil lie at 0.25-0.65, ripe "
             "red fruit at 1.0-1.4, orange and yellow-orange at 0.75-0.95, breaker tomatoes about 0.6. None = "
             "off (default); the tomato-d435 profile uses 0.55 (keeps breakers), 0.7 also drops reddish browns.",
+        )
+        grow_chroma_ratio: float | None = Field(
+            None,
+            ge=0.0,
+            le=5.0,
+            description="Hysteresis on the chroma ratio: candidates down to this C* / (L* + 16) are kept where they "
+            "touch a region that passes min_chroma_ratio (a fruit's paler rim, highlight edge or blush), never "
+            "on their own. None = no growing (default).",
         )
         otsu_lightness: bool = Field(
             False,
@@ -467,7 +484,9 @@ class ColorDetector:
             return mask
         lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2Lab)
         if chroma_rule:
-            mask &= chroma_mask(lab, self.config.min_chroma, self.config.min_chroma_ratio)
+            strong = mask & chroma_mask(lab, self.config.min_chroma, self.config.min_chroma_ratio)
+            grow = self.config.grow_chroma_ratio
+            mask = strong if grow is None else _hysteresis(strong, mask & chroma_mask(lab, self.config.min_chroma, grow))
         if self.config.otsu_lightness:
             # Otsu over the candidates and their surroundings separates bright fruit from the darker
             # background around it (seed 002 thresholds L* in a box twice the fruit's size).
@@ -537,7 +556,10 @@ class ColorDetector:
         sy, sx = h / mask.shape[0], w / mask.shape[1]
         area = stats[1:, cv2.CC_STAT_AREA] * (sx * sy)
         low, high = self.config.min_area_px * self._area_scale, self.config.max_area_px * self._area_scale
-        keep = np.flatnonzero((area >= low) & (area <= high)) + 1
+        # Too large a blob may be fruit merged with fruit-coloured background that depth can cut away: with
+        # depth to split it, the largest area applies to its parts, not to it.
+        splittable = depth is not None and self.config.split_depth_edges
+        keep = np.flatnonzero((area >= low) & ((area <= high) | splittable)) + 1
         out = []
         for label in keep:
             x, y, bw, bh = (int(v) for v in stats[label, :4])
@@ -551,9 +573,11 @@ class ColorDetector:
             whole = roi.astype(bool)
             parts = self._split(whole, roi_depth, solidity, max(sx, sy))
             if len(parts) > 1 or parts[0] is not whole:  # split, or background behind one fruit trimmed off
-                out.extend(self._part(part, x, y, sx, sy, full_shape) for part in parts)
+                out.extend(self._part(part, x, y, sx, sy, full_shape) for part in parts
+                           if part.sum() * (sx * sy) <= high)
                 continue
-            out.append(self._scaled(whole, (x, y, bw, bh), solidity, sx, sy, full_shape))
+            if area[label - 1] <= high:
+                out.append(self._scaled(whole, (x, y, bw, bh), solidity, sx, sy, full_shape))
         return out
 
     @staticmethod
