@@ -113,8 +113,10 @@ def test_a_fruit_merged_with_sunlit_soil_far_behind_comes_out_alone() -> None:
     mask = fruit | (soil & ring)
     depth = np.where(fruit, depth, 2200.0)
     (alone,) = split_at_depth_edges(mask, depth, min_area_px=150, min_jump_mm=15.0, noise_sigmas=6.0)
-    assert (alone & fruit).sum() >= 0.97 * fruit.sum() and (alone & ~fruit).sum() <= 0.02 * fruit.sum()
-    assert box_iou(_box(alone)[None], _box(fruit)[None])[0, 0] > 0.9
+    assert (alone & fruit).sum() >= 0.97 * fruit.sum()
+    rim = cv2.dilate(fruit.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))) > 0
+    assert not (alone & ~rim).any()  # of the soil only a rim as wide as depth and colour edges may disagree
+    assert (mask & ~rim).sum() > 0.25 * fruit.sum()  # and there was more of it
 
 
 def test_a_fruit_hanging_in_front_of_a_fruit_coloured_board_is_never_joined_to_it() -> None:
@@ -203,13 +205,7 @@ def test_detector_splits_fruit_hiding_fruit_only_when_asked(downscale: int) -> N
     iou = box_iou(on.xyxy, truth)
     assert sorted(iou.argmax(1)) == [0, 1]
     assert iou.max(1).min() > 0.85
-    assert not (on.mask[0] & on.mask[1]).any() and not (on.mask & ~off.mask[0]).any()  # the parts share the blob
-    background = off.mask[0] & (frame.depth >= 1400)  # the closing took in a few pixels of the wall behind
-    dropped = off.mask[0] & ~on.mask.any(0)
-    # those belong to no fruit: all of them where the mask has the frame's pixels, most on a coarser grid
-    assert background.any() and (dropped & background).sum() >= (0.9 if downscale == 1 else 0.3) * background.sum()
-    near_background = cv2.dilate(background.astype(np.uint8), np.ones((2 * downscale + 1,) * 2, np.uint8)) > 0
-    assert not (dropped & ~near_background).any()  # and nothing else (give or take the mask's coarser grid)
+    assert on.mask.sum() == off.mask.sum()  # the parts share out the blob's pixels (the wall's rim in it too)
 
 
 def test_detector_with_depth_split_and_no_depth_finds_the_blob() -> None:

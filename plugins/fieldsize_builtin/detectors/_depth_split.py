@@ -15,6 +15,7 @@ D435_BASELINE_MM = 50.0
 D435_SUBPIXEL_PX = 0.08  # rms disparity noise
 MIN_COMPACTNESS = 0.3  # half a fruit is 0.5; a stalk strip ten times as long as wide 0.13
 MIN_OCCLUDING_FRACTION = 0.3  # of a shared border that must be an occluding step for two parts to stay apart
+EDGE_RIM_PX = 3.0  # depth and colour edges agree within this much
 MAX_FRUIT_MM = 150.0  # the largest fruit: two parts of one fruit seen from the front differ in depth by less
 # than its radius, so parts farther apart in depth than that are never one fruit
 
@@ -185,13 +186,15 @@ def split_at_depth_edges(
     parts = _join_across_stalks(lut[labels], len(cores), steps, reach_px=2 * min_thickness,
                                 min_fraction=min_occluding_fraction, core_z=core_z, max_gap_mm=max_fruit_mm / 2)
     n_parts = int(parts.max())
-    owner, _ = _nearest_owner(parts)
+    owner, away_px = _nearest_owner(parts)
     part_z = np.zeros(n_parts + 1)
     for k in range(1, n_parts + 1):
         part_z[k] = float(np.median(z[parts == k]))
     # A leftover pixel far behind its nearest part belongs to the nearest part at about its depth (a cut line
     # between two fruit), if there is one; else it is background seen around the fruit, and no part's.
-    stray = mask & (parts == 0) & (z > part_z[owner] + max_fruit_mm / 2)
+    # A rim a few pixels wide is the fruit's own edge seen with the depth of what lies behind it (stereo edges
+    # are fattened, shadowed and registered to colour within a pixel or two): it stays with the fruit.
+    stray = mask & (parts == 0) & (z > part_z[owner] + max_fruit_mm / 2) & (away_px > EDGE_RIM_PX)
     if stray.any():
         reach = np.full((int(stray.sum()), n_parts), np.inf, np.float32)
         for k in range(1, n_parts + 1):

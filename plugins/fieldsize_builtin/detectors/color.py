@@ -147,21 +147,26 @@ def fill_holes(mask: np.ndarray, max_area_px: float | None) -> np.ndarray:
     return mask | holes * np.uint8(255)
 
 
-def chroma_mask(lab: np.ndarray, min_chroma: float | None, min_ratio: float | None) -> np.ndarray:
+def chroma_mask(lab: np.ndarray, min_chroma: float | None, min_ratio: float | None,
+                within: np.ndarray | None = None) -> np.ndarray:
     """uint8 mask (255 = pass) of the pixels of an OpenCV 8-bit Lab image with C* >= max(min_chroma,
-    min_ratio * (L* + 16)).
+    min_ratio * (L* + 16)), judged only where `within` (uint8) is set if given.
 
     OpenCV stores L* * 255 / 100, a* + 128 and b* + 128. Dimming the light by a factor f scales L* + 16,
     a* and b* alike by f^(1/3) (CIE 1976 above L* = 8), so the ratio C* / (L* + 16) is the same in sun and
     shade: it tells a dark-orange brown from a shaded orange fruit, which a fixed C* threshold cannot.
     """
-    lab = lab.astype(np.float32)
-    lightness, a, b = cv2.split(lab)
-    chroma = cv2.magnitude(a - 128.0, b - 128.0)
-    limit = np.full(lightness.shape, 0.0 if min_chroma is None else float(min_chroma), np.float32)
+    out = np.zeros(lab.shape[:2], np.uint8)
+    where = np.flatnonzero(within) if within is not None else np.arange(out.size)
+    if not where.size:
+        return out
+    pixels = lab.reshape(-1, 3)[where].astype(np.float32)
+    chroma = np.hypot(pixels[:, 1] - 128.0, pixels[:, 2] - 128.0)
+    limit = np.full(len(where), 0.0 if min_chroma is None else float(min_chroma), np.float32)
     if min_ratio is not None:
-        limit = np.maximum(limit, (lightness * np.float32(100.0 / 255.0) + 16.0) * np.float32(min_ratio))
-    return (chroma >= limit).view(np.uint8) * np.uint8(255)
+        limit = np.maximum(limit, (pixels[:, 0] * np.float32(100.0 / 255.0) + 16.0) * np.float32(min_ratio))
+    out.reshape(-1)[where[chroma >= limit]] = 255
+    return out
 
 
 def _hysteresis(strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
@@ -484,9 +489,9 @@ class ColorDetector:
             return mask
         lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2Lab)
         if chroma_rule:
-            strong = mask & chroma_mask(lab, self.config.min_chroma, self.config.min_chroma_ratio)
+            strong = chroma_mask(lab, self.config.min_chroma, self.config.min_chroma_ratio, mask)
             grow = self.config.grow_chroma_ratio
-            mask = strong if grow is None else _hysteresis(strong, mask & chroma_mask(lab, self.config.min_chroma, grow))
+            mask = strong if grow is None else _hysteresis(strong, chroma_mask(lab, self.config.min_chroma, grow, mask))
         if self.config.otsu_lightness:
             # Otsu over the candidates and their surroundings separates bright fruit from the darker
             # background around it (seed 002 thresholds L* in a box twice the fruit's size).

@@ -1,8 +1,9 @@
 # Red apples on the tree, seen by an RGB-D camera (RealSense D435/D455, Azure Kinect) at 1-2 m from the row.
-# The detector was chosen by measurement (docs/benchmarks/detection.md): on the labelled real apple photos
-# YOLOX-Nano (COCO) finds 29 of 38 apples at precision 0.83 where the colour detector finds 7 at 0.21, and
-# on a 1920x1080 frame of small apples tiles raise its recall from 0.11 to 0.61. Tiles cost time (about
-# 1.5 s per 1920x1080 frame on a 2-core CPU, 16x the untiled pass); set `tiles: off` for 640x480 frames.
+# The detector was chosen by measurement (docs/benchmarks/detection.md, detection-mosaic.md): on the 7
+# labelled real apple photos YOLOX-Nano (COCO) finds 28-29 of 38 apples at precision 0.78-0.83 where the
+# colour detector finds 6 at 0.21; on a 1920x1080 frame of those apples at native size (10-60 px) tiles
+# raise YOLOX's recall from 0.03 to 0.69 at precision 0.93. Tiles cost time (12x the untiled pass there,
+# 0.63 s a frame on a busy 2-core CPU); set `tiles: off` for 640x480 frames.
 # The repository ships no model: set `model` (and `class_names_file`) to your own files. A relative path is
 # taken from the folder you run fieldsize in, ~ is expanded. The paths below are the shared YOLOX-Nano of
 # the development setup (../shared/data, see its PROVENANCE.md), seen from the repository root.
