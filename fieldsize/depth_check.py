@@ -53,7 +53,7 @@ BAND_SHARE = 0.15  # band width, as a share of the region's radius (at least 3 p
 MIN_CURVATURE_SHARE = 0.3
 CORRELATED_PX = 9  # stereo depth noise is correlated over about a 3 x 3 patch of pixels
 MIN_FIT_POINTS = 20
-MAX_FIT_POINTS = 4000  # larger regions are subsampled on a regular grid
+MAX_FIT_POINTS = 1000  # larger regions are subsampled on a regular grid (the standard error allows for it)
 
 
 class DepthCheck:
@@ -174,7 +174,7 @@ def _convex(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], 
     rows, cols = np.nonzero((inside_px >= min(BAND_GAP_PX, 0.2 * float(inside_px.max()))) & on_body & (depth > 0))
     if rows.size < MIN_FIT_POINTS:
         return True
-    step = max(1, int(np.sqrt(rows.size / MAX_FIT_POINTS)))
+    step = max(1, int(np.ceil(np.sqrt(rows.size / MAX_FIT_POINTS))))
     if step > 1:
         keep = (rows % step == 0) & (cols % step == 0)
         rows, cols = rows[keep], cols[keep]
@@ -183,17 +183,18 @@ def _convex(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], 
     y = (rows + window[0].start - intrinsics.cy) * z / intrinsics.fy
     x, y = x - x.mean(), y - y.mean()
     design = np.column_stack([np.ones_like(z), x, y, x * x + y * y])
-    fit = np.linalg.lstsq(design, z, rcond=None)[0]
-    residual = np.abs(z - design @ fit)
-    near = residual <= max(3.0 * 1.4826 * float(np.median(residual)), 3.0 * sigma_mm)
-    if near.sum() < MIN_FIT_POINTS:
-        return True
-    design, z = design[near], z[near]
-    fit = np.linalg.lstsq(design, z, rcond=None)[0]
-    try:
-        variance = np.linalg.inv(design.T @ design)[3, 3]
+    try:  # normal equations: four unknowns, a 4 x 4 system
+        fit = np.linalg.solve(design.T @ design, design.T @ z)
+        residual = np.abs(z - design @ fit)
+        near = residual <= max(3.0 * 1.4826 * float(np.median(residual)), 3.0 * sigma_mm)
+        if near.sum() < MIN_FIT_POINTS:
+            return True
+        design, z = design[near], z[near]
+        inverse = np.linalg.inv(design.T @ design)
     except np.linalg.LinAlgError:
         return True
+    fit = inverse @ (design.T @ z)
+    variance = inverse[3, 3]
     # Subsampling by `step` leaves step^2 pixels per point: fewer of them correlated with each other.
     standard_error = sigma_mm * np.sqrt(variance * max(CORRELATED_PX / step**2, 1.0))
     least = MIN_CURVATURE_SHARE / (2.0 * radius_mm)

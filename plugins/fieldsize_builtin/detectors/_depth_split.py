@@ -183,6 +183,8 @@ def split_at_depth_edges(
         return [mask]
     lut[cores] = np.arange(1, len(cores) + 1)
     core_z = np.array([0.0] + [float(np.median(z[labels == k])) for k in cores])
+    if len(cores) == 1 and np.count_nonzero(mask & (z > core_z[1] + max_fruit_mm / 2)) < min_area_px:
+        return [mask]  # one fruit, and no background behind it worth cutting away
     parts = _join_across_stalks(lut[labels], len(cores), steps, reach_px=2 * min_thickness,
                                 min_fraction=min_occluding_fraction, core_z=core_z, max_gap_mm=max_fruit_mm / 2)
     n_parts = int(parts.max())

@@ -147,25 +147,34 @@ def fill_holes(mask: np.ndarray, max_area_px: float | None) -> np.ndarray:
     return mask | holes * np.uint8(255)
 
 
-def chroma_mask(lab: np.ndarray, min_chroma: float | None, min_ratio: float | None,
-                within: np.ndarray | None = None) -> np.ndarray:
-    """uint8 mask (255 = pass) of the pixels of an OpenCV 8-bit Lab image with C* >= max(min_chroma,
-    min_ratio * (L* + 16)), judged only where `within` (uint8) is set if given.
+def chroma_pass(lab_pixels: np.ndarray, min_chroma: float | None, min_ratio: float | None) -> np.ndarray:
+    """Which pixels (N, 3) of OpenCV 8-bit Lab have C* >= max(min_chroma, min_ratio * (L* + 16)).
 
     OpenCV stores L* * 255 / 100, a* + 128 and b* + 128. Dimming the light by a factor f scales L* + 16,
     a* and b* alike by f^(1/3) (CIE 1976 above L* = 8), so the ratio C* / (L* + 16) is the same in sun and
     shade: it tells a dark-orange brown from a shaded orange fruit, which a fixed C* threshold cannot.
     """
-    out = np.zeros(lab.shape[:2], np.uint8)
-    where = np.flatnonzero(within) if within is not None else np.arange(out.size)
-    if not where.size:
-        return out
-    pixels = lab.reshape(-1, 3)[where].astype(np.float32)
+    pixels = lab_pixels.reshape(-1, 3).astype(np.float32)
     chroma = np.hypot(pixels[:, 1] - 128.0, pixels[:, 2] - 128.0)
-    limit = np.full(len(where), 0.0 if min_chroma is None else float(min_chroma), np.float32)
+    limit = np.full(len(pixels), 0.0 if min_chroma is None else float(min_chroma), np.float32)
     if min_ratio is not None:
         limit = np.maximum(limit, (pixels[:, 0] * np.float32(100.0 / 255.0) + 16.0) * np.float32(min_ratio))
-    out.reshape(-1)[where[chroma >= limit]] = 255
+    return chroma >= limit
+
+
+def chroma_mask(lab: np.ndarray, min_chroma: float | None, min_ratio: float | None) -> np.ndarray:
+    """uint8 mask (255 = pass) of the pixels of an OpenCV 8-bit Lab image that pass `chroma_pass`."""
+    return chroma_pass(lab, min_chroma, min_ratio).reshape(lab.shape[:2]).view(np.uint8) * np.uint8(255)
+
+
+def _chroma_candidates(rgb: np.ndarray, candidates: np.ndarray, min_chroma: float | None,
+                       min_ratio: float | None) -> np.ndarray:
+    """The candidates (uint8 mask) that pass the chroma rule; Lab is computed for them alone."""
+    where = np.flatnonzero(candidates)
+    out = np.zeros(candidates.shape, np.uint8)
+    if where.size:
+        lab = cv2.cvtColor(np.ascontiguousarray(rgb.reshape(-1, 3)[where]).reshape(-1, 1, 3), cv2.COLOR_RGB2Lab)
+        out.reshape(-1)[where[chroma_pass(lab, min_chroma, min_ratio)]] = 255
     return out
 
 
@@ -485,13 +494,14 @@ class ColorDetector:
         for low, high in self._bounds[1:]:
             mask |= cv2.inRange(hsv, low, high)
         chroma_rule = self.config.min_chroma is not None or self.config.min_chroma_ratio is not None
-        if not (self.config.otsu_lightness or self._chroma_bounds is not None or chroma_rule) or not mask.any():
+        if chroma_rule and mask.any():
+            c = self.config
+            strong = _chroma_candidates(rgb, mask, c.min_chroma, c.min_chroma_ratio)
+            grow = c.grow_chroma_ratio
+            mask = strong if grow is None else _hysteresis(strong, _chroma_candidates(rgb, mask, c.min_chroma, grow))
+        if not (self.config.otsu_lightness or self._chroma_bounds is not None) or not mask.any():
             return mask
         lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2Lab)
-        if chroma_rule:
-            strong = chroma_mask(lab, self.config.min_chroma, self.config.min_chroma_ratio, mask)
-            grow = self.config.grow_chroma_ratio
-            mask = strong if grow is None else _hysteresis(strong, chroma_mask(lab, self.config.min_chroma, grow, mask))
         if self.config.otsu_lightness:
             # Otsu over the candidates and their surroundings separates bright fruit from the darker
             # background around it (seed 002 thresholds L* in a box twice the fruit's size).
