@@ -9,7 +9,10 @@ wall has the same depth inside its outline as just outside it. So a detection is
   what lies just outside is farther than what lies just inside, by more than the depth noise allows
   (k sigma_z, with the stereo model sigma_z = z^2 * subpixel / (f * B)) and by more than a quarter of its
   own radius (`flat` otherwise). Comparing the two sides of the outline, sector by sector, makes a
-  tilted plane flat however steep its tilt; leaves in front of part of the outline only step forward;
+  tilted plane flat however steep its tilt; leaves in front of part of the outline only step forward.
+  Where the colour mask keeps only a fruit's middle (its rim in shadow), the outer band lies on the
+  fruit's own surface: a detection whose surface curves, beyond the noise, at least as much as the
+  largest plausible fruit's is not called flat;
 - its surface bulges towards the camera as a spheroid's cap does (`not_convex` otherwise): a paraboloid
   fitted to its 3D points curves at least a third as much as a sphere of its size, where the depth noise
   is small enough to tell. A flat fruit-coloured board standing in front of the leaves steps back at its
@@ -19,7 +22,9 @@ wall has the same depth inside its outline as just outside it. So a detection is
 
 A detection that fails is flagged `not_fruit` with its reason; it stays in detections.csv but never
 sizes a fruit. Where there is too little depth inside or around it to judge, it is flagged
-`depth_unchecked` and is neither passed nor failed.
+`depth_unchecked` and is neither passed nor failed. An outline that borders no depth in several sectors
+(a fruit against the sky) is never called flat: there the convexity test decides, or, where the depth
+noise leaves the shape undecided, the detection is `depth_unchecked`.
 """
 
 from __future__ import annotations
@@ -46,6 +51,10 @@ MIN_SECTOR_PIXELS = 3
 # stereo camera still reports a rim of the fruit's own depth a pixel or two past its outline (edge
 # fattening), which would read as no step at all.
 MIN_OUTER_VALID_SHARE = 0.5
+# A patch of a surface has that surface all round it. An outline that borders no depth in this many sectors
+# (the sky) is a body standing free, even where the few sectors with depth see its own surface run on past
+# a colour mask that stops short of its rim (a fruit in deep shade): it is not called flat.
+MIN_OPEN_SECTORS = 4
 BAND_GAP_PX = 2.0  # the bands start this far off the outline (mixed pixels, edge fattening)
 BAND_SHARE = 0.15  # band width, as a share of the region's radius (at least 3 px)
 # A surface whose fitted curvature is below this share of a sphere's of the detection's radius is not
@@ -83,7 +92,7 @@ class DepthCheck:
         size = _size_mm(detections, measurements, i, front, frame.intrinsics.fx)
         if o.size_mm is not None and np.isfinite(size) and not o.size_mm[0] <= size <= o.size_mm[1]:
             return Flag.NOT_FRUIT | Flag.IMPLAUSIBLE_SIZE
-        steps = _outline_steps(region, depth)
+        steps, open_sectors = _outline_steps(region, depth)
         if steps.size < MIN_SECTORS:
             return Flag.DEPTH_UNCHECKED
         fx = (frame.depth_intrinsics or frame.intrinsics).fx
@@ -91,10 +100,16 @@ class DepthCheck:
         radius = size / 2 if np.isfinite(size) else 0.0
         step = max(o.noise_sigmas * sigma, RADIUS_SHARE * radius)
         behind = float(np.mean(steps > step))
-        if behind < o.min_behind_share:
-            return Flag.NOT_FRUIT | Flag.FLAT if steps.size >= MIN_SECTORS_FLAT else Flag.DEPTH_UNCHECKED
-        if not _convex(region, depth, window, frame.intrinsics, front, radius, sigma, o.noise_sigmas):
+        looks_flat = behind < o.min_behind_share and steps.size >= MIN_SECTORS_FLAT
+        curvature = _curvature(region, depth, window, frame.intrinsics, front, radius, sigma, o.noise_sigmas)
+        largest = o.size_mm[1] if o.size_mm is not None else None
+        if looks_flat and open_sectors < MIN_OPEN_SECTORS and not _fruit_curvature(curvature, largest, o.noise_sigmas):
+            return Flag.NOT_FRUIT | Flag.FLAT
+        convex = _convex(curvature, radius, o.noise_sigmas)
+        if convex is False:
             return Flag.NOT_FRUIT | Flag.NOT_CONVEX
+        if behind < o.min_behind_share:  # too little of the outline sees behind it, and the shape cannot tell
+            return Flag.DEPTH_UNCHECKED if convex is None else Flag.NONE
         return Flag.NONE
 
 
@@ -120,16 +135,17 @@ def _band_px(radius_px: float) -> float:
     return max(3.0, BAND_SHARE * radius_px)
 
 
-def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
+def _outline_steps(region: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, int]:
     """The depth step back across the outline (mm, positive: what lies outside is farther), one per
-    angular sector around the region's centre that has depth on both sides of the outline.
+    angular sector around the region's centre that has depth on both sides of the outline; and the
+    number of open sectors, those whose outer band is mostly without depth (the sky, beyond range).
 
     Each sector compares the median depth of a band just inside the outline with that of a band just
     outside it, both a couple of pixels off the outline (mixed pixels belong to neither). A tilted plane
     steps by almost nothing across it; a body in front of its surroundings by about its radius or more.
     """
     if not region.any():
-        return np.zeros(0)
+        return np.zeros(0), 0
     inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)
     outside_px = cv2.distanceTransform((region == 0).astype(np.uint8), cv2.DIST_L2, 3)
     rows, cols = np.nonzero(region)
@@ -146,34 +162,36 @@ def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
         return np.minimum(((angle + np.pi) / (2 * np.pi) * SECTORS).astype(int), SECTORS - 1), depth[r, c]
 
     outer_sector, outer_depth = sectors(outer)
-    valid_share = np.bincount(outer_sector, minlength=SECTORS) / np.maximum(
-        np.bincount(sectors(outer_all)[0], minlength=SECTORS), 1)
-    outside = np.where(valid_share >= MIN_OUTER_VALID_SHARE, _sector_medians(outer_sector, outer_depth), np.nan)
+    band_pixels = np.bincount(sectors(outer_all)[0], minlength=SECTORS)
+    valid_share = np.bincount(outer_sector, minlength=SECTORS) / np.maximum(band_pixels, 1)
+    seen = valid_share >= MIN_OUTER_VALID_SHARE
+    outside = np.where(seen, _sector_medians(outer_sector, outer_depth), np.nan)
     steps = outside - _sector_medians(*sectors(inner))
-    return steps[np.isfinite(steps)]
+    open_sectors = int(np.sum(~seen & (band_pixels >= MIN_SECTOR_PIXELS)))
+    return steps[np.isfinite(steps)], open_sectors
 
 
-def _convex(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], intrinsics: CameraIntrinsics,
-            front_mm: float, radius_mm: float, sigma_mm: float, k: float) -> bool:
-    """Whether the region's surface bulges towards the camera like a body of `radius_mm`.
+def _curvature(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], intrinsics: CameraIntrinsics,
+                front_mm: float, radius_mm: float, sigma_mm: float, k: float) -> tuple[float, float] | None:
+    """How much the region's surface bulges towards the camera: (d, its standard error) in 1/mm, or None
+    where too few points have depth to fit.
 
     Fits z = a + b x + c y + d (x^2 + y^2) to the region's 3D points (mm; a plane, tilted or not, is
     exactly linear there) within a radius in depth of its front (a fruit's surface cannot lie farther
     from its front than its depth, nor much nearer: what does is background seen past the outline or a
-    leaf in front), twice, the second time without the points the first fit leaves far off. A sphere of radius r fitted so gives d of about 1.2-1.6 / (2 r), more on a
-    crescent left by an occluder; a surface is convex when d is at least MIN_CURVATURE_SHARE / (2 r).
-    Where the noise (sigma per pixel, correlated over CORRELATED_PX) leaves d too uncertain to tell
-    (k standard errors above that), or too few points have depth, the surface is not judged and passes:
-    the outline's step back has already shown a body in front of its surroundings.
+    leaf in front), twice, the second time without the points the first fit leaves far off. A sphere of
+    radius r fitted so gives d of about 1.2-1.6 / (2 r), more on a crescent left by an occluder, and
+    1 / (2 r) on its middle alone. The standard error allows for the noise (sigma per pixel, correlated
+    over CORRELATED_PX).
     """
     if not radius_mm > 0:
-        return True
+        return None
     inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)
     slack = radius_mm + k * sigma_mm
     on_body = (depth >= front_mm - slack) & (depth <= front_mm + 1.5 * slack)
     rows, cols = np.nonzero((inside_px >= min(BAND_GAP_PX, 0.2 * float(inside_px.max()))) & on_body & (depth > 0))
     if rows.size < MIN_FIT_POINTS:
-        return True
+        return None
     step = max(1, int(np.ceil(np.sqrt(rows.size / MAX_FIT_POINTS))))
     if step > 1:
         keep = (rows % step == 0) & (cols % step == 0)
@@ -188,19 +206,32 @@ def _convex(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], 
         residual = np.abs(z - design @ fit)
         near = residual <= max(3.0 * 1.4826 * float(np.median(residual)), 3.0 * sigma_mm)
         if near.sum() < MIN_FIT_POINTS:
-            return True
+            return None
         design, z = design[near], z[near]
         inverse = np.linalg.inv(design.T @ design)
     except np.linalg.LinAlgError:
-        return True
+        return None
     fit = inverse @ (design.T @ z)
     variance = inverse[3, 3]
     # Subsampling by `step` leaves step^2 pixels per point: fewer of them correlated with each other.
     standard_error = sigma_mm * np.sqrt(variance * max(CORRELATED_PX / step**2, 1.0))
-    least = MIN_CURVATURE_SHARE / (2.0 * radius_mm)
-    if least < k * standard_error:
-        return True
-    return float(fit[3]) >= least
+    return float(fit[3]), float(standard_error)
+
+
+def _convex(curvature: tuple[float, float] | None, radius_mm: float, k: float) -> bool | None:
+    """Convex: curving at least MIN_CURVATURE_SHARE as much as a sphere of `radius_mm`; None where k standard
+    errors exceed that (the noise leaves the shape undecided) or there was nothing to fit."""
+    least = MIN_CURVATURE_SHARE / (2.0 * radius_mm) if radius_mm > 0 else np.inf
+    if curvature is None or least < k * curvature[1]:
+        return None
+    return curvature[0] >= least
+
+
+def _fruit_curvature(curvature: tuple[float, float] | None, largest_mm: float | None, k: float) -> bool:
+    """Curving, k standard errors clear, at least as much as a sphere of the largest plausible fruit
+    (z ~ (x^2 + y^2) / (2 R) at its front): the surface of a fruit, even where the detection covers only
+    its middle. A plane, a gentle mound or a post wider than a fruit curves less."""
+    return curvature is not None and largest_mm is not None and curvature[0] - k * curvature[1] >= 1.0 / largest_mm
 
 
 def _sector_medians(sector: np.ndarray, values: np.ndarray) -> np.ndarray:

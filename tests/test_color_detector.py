@@ -147,6 +147,30 @@ def test_three_touching_fruit_in_a_triangle_split_into_three():
     assert all(found(det, c) for c in centres)
 
 
+def test_a_big_fruit_and_a_small_one_half_in_shadow_split_though_the_segment_between_them_crosses_background():
+    # The small fruit's dark lower half fails the colour rule; what is left of it touches the big one only
+    # along a thin strip, off the segment joining the two centres.
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    big, small = (250, 260, 70), (345, 230, 40)
+    color[discs((480, 640), [big])] = FRUIT["ripe tomato"]
+    lit = discs((480, 640), [small]) & (np.arange(480)[:, None] < small[1] + 22)
+    color[lit] = FRUIT["ripe tomato"]
+    color[233:252, 300:330] = FOLIAGE  # the two touch only above this gap, off the segment joining them
+    det = profile_detector().detect(make_frame(color))
+    assert len(det) == 2
+    assert found(det, big[:2]) and found(det, (small[0], small[1] - 15))
+
+
+def test_the_two_ends_of_a_crescent_stay_one_fruit():
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    color[discs((480, 640), [(320, 240, 50)])] = FRUIT["ripe tomato"]
+    color[discs((480, 640), [(345, 240, 42)])] = FOLIAGE  # a leaf in front of most of it
+    det = profile_detector().detect(make_frame(color))
+    assert len(det) == 1
+
+
 def test_a_large_frame_gives_full_frame_boxes_close_to_full_resolution():
     h, w = 2000, 3000  # reduced 2.34 times to 1280 x 853
     color = np.empty((h, w, 3), np.uint8)

@@ -144,6 +144,48 @@ def test_a_fruit_against_the_sky_is_unchecked_not_flat():
     assert verdicts(make_frame(depth_mm=depth), detections(box_of(centre, 35.0))) == ["depth_unchecked"]
 
 
+def with_mask(box, region: np.ndarray) -> Detections:
+    det = detections(box)
+    return Detections(det.xyxy, det.confidence, det.class_id, det.class_name, mask=region[None].astype(bool))
+
+
+def test_a_fruit_whose_mask_keeps_only_its_middle_is_not_flat_a_patch_of_the_wall_still_is():
+    # The fruit's rim is in shadow and fails the colour rule: all round the mask, the outer band lies on
+    # the fruit's own surface, barely behind the inner band. Its surface still curves as a fruit's does.
+    centre = np.array([0.0, 0.0, 500.0])
+    depth, _ = sphere_on_wall_mm(K, centre, 45.0, 650.0)
+    x1, y1, x2, y2 = box_of(centre, 45.0)
+    u, v, r = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) / 2
+    middle = np.zeros(depth.shape, np.uint8)
+    cv2.circle(middle, (int(round(u)), int(round(v))), int(round(0.5 * r)), 1, -1)
+    box = (u - 0.5 * r, v - 0.5 * r, u + 0.5 * r, v + 0.5 * r)
+    for seed in range(3):
+        noisy = stereo_noise(depth, np.random.default_rng(seed))
+        assert verdicts(make_frame(depth_mm=noisy), with_mask(box, middle)) == ["fruit"]
+    wall = np.full(depth.shape, 650.0)  # the same mask on the wall behind
+    assert verdicts(make_frame(depth_mm=stereo_noise(wall, np.random.default_rng(0))), with_mask(box, middle)) == [
+        "not_fruit|flat"]
+    everything = DepthCheckOptions(enabled=True)  # no size range: no largest fruit to compare the curve with
+    assert verdicts(make_frame(depth_mm=depth), with_mask(box, middle), everything) == ["not_fruit|flat"]
+
+
+def test_a_fruit_against_the_sky_whose_mask_stops_short_of_its_rim_is_not_flat():
+    # Lit from above in deep shade, the colour mask keeps only the fruit's upper part: at its lower edge the
+    # outer band lies on the fruit's own surface, stepping back a few mm, and past its top the sky gives no
+    # depth. A body bordering nothing is no patch of a surface; its bulge decides.
+    centre = np.array([0.0, 0.0, 600.0])
+    z, hit = sphere_depth_mm(K, centre, 35.0)
+    sky = np.where(hit, z, 0.0)
+    x1, y1, x2, y2 = box_of(centre, 35.0)
+    u, v, r = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) / 2
+    lit = np.zeros(sky.shape, np.uint8)
+    cv2.circle(lit, (int(round(u)), int(round(v - 0.5 * r))), int(round(0.5 * r)), 1, -1)
+    shrunk = (u - 0.5 * r, v - r, u + 0.5 * r, v)
+    assert verdicts(make_frame(depth_mm=sky), with_mask(shrunk, lit)) == ["fruit"]
+    board = np.where(hit, 600.0, 0.0)  # a round plate against the sky, its middle fruit-coloured
+    assert verdicts(make_frame(depth_mm=board), with_mask(shrunk, lit))[0].startswith("not_fruit|")
+
+
 def test_leaves_in_front_of_half_the_outline_do_not_make_a_fruit_flat():
     centre = np.array([0.0, 0.0, 600.0])
     depth, _ = sphere_on_wall_mm(K, centre, 35.0, 700.0)

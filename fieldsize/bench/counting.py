@@ -45,6 +45,8 @@ class CountResult:
     fused_size_rmse: float  # of every sized fruit on a truth fruit
     sized_on_truth: int
     ci95_coverage: float  # share of those sizes (h and w) within their 95% interval of the truth
+    # ripeness stage -> (found, detectable): which stages the detector misses
+    by_stage: dict[str, tuple[int, int]] = field(default_factory=dict)
 
     @property
     def error_pct(self) -> float:
@@ -126,9 +128,11 @@ def count_recording(recording: Path, seed: int, profile_name: str, out_dir: Path
     stages = seeable_stages(profile_name)
     seen: Counter = Counter()
     all_fruit = set()
+    stage_of: dict[int, str] = {}
     for cols in truth.values():
         for fid, ripe, vis in zip(cols["fruit_id"], cols["ripeness"], cols["visible_fraction"]):
             all_fruit.add(int(fid))
+            stage_of[int(fid)] = str(ripe)
             if ripe in stages and vis >= MIN_VISIBLE:
                 seen[int(fid)] += 1
     detectable = {fid for fid, n in seen.items() if n >= MIN_FRAMES}
@@ -149,6 +153,9 @@ def count_recording(recording: Path, seed: int, profile_name: str, out_dir: Path
         track_ms=stats.ms_per_frame().get("track", float("nan")),
         detection_size_rmse=_rms(row.detection_errors), fused_size_rmse=_rms(fused_errors),
         sized_on_truth=len(fused_errors) // 2, ci95_coverage=float(np.mean(covered)) if covered else float("nan"),
+        by_stage={stage: (sum(1 for f in per_truth if stage_of[f] == stage),
+                          sum(1 for f in detectable if stage_of[f] == stage))
+                  for stage in sorted({stage_of[f] for f in detectable})},
     )
     return result, row, row.detections if keep_detections else []
 

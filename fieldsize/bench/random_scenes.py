@@ -372,4 +372,15 @@ def counting_markdown(scenes: list[RandomCount], fixed: list[Any], frames: int, 
     for name, values in figures.items():
         fixed_text = spread(fixed_figures[name]).text() if fixed and name in fixed_figures else "-"
         lines.append(f"| {name} | {spread(values).text()} | {fixed_text} |")
+    stages: dict[str, list[int]] = {}
+    for s in scenes:
+        for stage, (found, detectable) in s.result.by_stage.items():
+            total = stages.setdefault(stage, [0, 0])
+            total[0] += found
+            total[1] += detectable
+    if stages:
+        lines += ["", "Found by ripeness stage, all scenes together:", "",
+                  "| stage | found | detectable | found (%) |", "|---|---:|---:|---:|"]
+        lines += [f"| {stage} | {found} | {detectable} | {100.0 * found / detectable:.0f} |"
+                  for stage, (found, detectable) in sorted(stages.items())]
     return "\n".join(lines) + "\n"

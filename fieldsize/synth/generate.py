@@ -25,6 +25,7 @@ from fieldsize.synth.truth import TruthWriter, truth_rows
 
 DEPTH_SCALE_M = 0.001  # the D435 default: depth in millimetres
 OPTICS_BLUR_PX = 0.55  # the colour lens and demosaicing soften edges a little
+MIN_EXPOSURE_GAIN, MAX_EXPOSURE_GAIN = 0.5, 4.0  # the colour camera's auto-exposure range about a nominal exposure
 GENERATOR_VERSION = 1
 
 
@@ -73,6 +74,7 @@ def _render_geometry(scene: Scene, spheres: np.ndarray, pose: Pose, rig: Rig, ra
     length = int(round(scene.motion_blur_px))
     if length > 1:
         colour = cv2.blur(colour, (length, 1))
+    gains = camera_gains(colour, scene.white_balance, scene.auto_exposure)
     depth_pose = pose.compose(rig.depth_to_color)
     seen_by_depth = [o for o in scene.objects if not (isinstance(o, Backdrop) and not o.depth_visible)]
     if len(seen_by_depth) < len(scene.objects):  # a sky: no depth there, and no mixed pixels at its edges
@@ -82,7 +84,24 @@ def _render_geometry(scene: Scene, spheres: np.ndarray, pose: Pose, rig: Rig, ra
     specular = specular_map(depth_view, scene.lighting, depth_pose.world_to_camera()[0])
     curved = {i: roi for i, roi in depth_view.rois.items() if not isinstance(depth_view.objects[i], Backdrop)}
     prepared = dm.prepare(model, depth_view.z, depth_view.ids, curved, specular, rig.depth.fx)
-    return _Geometry(colour, _colour_noise_sigma(colour), truth_rows(0, color_view), prepared)
+    # The sensor's noise is that of the light it caught; the camera's gains amplify it with the signal.
+    return _Geometry(colour * gains, _colour_noise_sigma(colour) * gains, truth_rows(0, color_view), prepared)
+
+
+def camera_gains(colour: np.ndarray, white_balance: float, auto_exposure: float | None) -> np.ndarray:
+    """Per-channel gains of the colour camera's auto white balance and auto exposure for one image.
+
+    White balance pulls the channel means towards their grey by `white_balance` (0 none, 1 full grey
+    world); exposure then scales the mean level to `auto_exposure`, within what a sensor's gain allows.
+    """
+    gains = np.ones(3, np.float32)
+    means = np.maximum(colour.reshape(-1, 3).mean(axis=0), 1e-4)
+    if white_balance > 0:
+        gains *= (means.mean() / means) ** np.float32(white_balance)
+    if auto_exposure is not None:
+        level = float((means * gains).mean())
+        gains *= np.float32(np.clip(auto_exposure / level, MIN_EXPOSURE_GAIN, MAX_EXPOSURE_GAIN))
+    return gains.astype(np.float32)
 
 
 def _colour_noise_sigma(clean: np.ndarray) -> np.ndarray:

@@ -46,6 +46,10 @@ class Scene:
     lighting: Lighting
     exposure: float = 1.0
     motion_blur_px: float = 0.0  # horizontal smear of the colour image (the colour camera's exposure)
+    # The colour camera's own corrections, as a D435 applies them by default (off in the fixed scenarios):
+    # grey-world white balance of this strength (0 none, 1 full) and auto-exposure to this mean level.
+    white_balance: float = 0.0
+    auto_exposure: float | None = None
     frame_info: list[dict[str, Any]] = field(default_factory=list)  # per-frame extras for the scene JSON
     info: dict[str, Any] = field(default_factory=dict)
     top_level: dict[str, Any] = field(default_factory=dict)  # extra top-level scene JSON keys (the board spec)
@@ -426,7 +430,7 @@ def _board_pose(rng: np.random.Generator, rig: Rig, half: tuple[float, float], c
 # Randomised scenes (issue 10): every seed draws its background, light, fruit, clusters, distractors and
 # image size, none of them chosen to suit the methods. Static camera; the truth lists the fruit only.
 
-RANDOM_SCENES_VERSION = 5  # bump on any change to what a seed draws (benchmark caches are keyed on it)
+RANDOM_SCENES_VERSION = 6  # bump on any change to what a seed draws (benchmark caches are keyed on it)
 RANDOM_BACKGROUNDS = ("soil", "bark", "dead_leaves", "sand", "sky")
 RANDOM_LIGHTS = ("sun", "shade", "night_flash")
 RANDOM_SIZES = ((640, 480), (848, 480), (1280, 720), (1920, 1080))  # the D435 colour modes
@@ -651,9 +655,16 @@ def build_random(rng: np.random.Generator, frames: int, rig: Rig, seed: int = 0)
     with_leaves = background != "sky" or rng.random() < 0.5
     leaves = _clutter_leaves(rng, rig, fruit, int(rng.integers(0, 12))) if with_leaves else []
     objects: list[SceneObject] = [backdrop, *distractors, *fruit, *[plants.pedicel(rng, f) for f in fruit], *leaves]
+    # The camera's auto white balance and exposure: partial, as real ones are (a grey-world estimate is pulled
+    # by a scene's dominant colour, green leaves or blue sky, and exposure is capped), drawn last so that
+    # the rest of the scene is what earlier versions drew.
+    white_balance = float(rng.uniform(0.3, 0.9))
+    auto_exposure = float(rng.uniform(0.3, 0.45))
     info.update(light=light_kind, resolution=[rig.color.width, rig.color.height], clusters=clusters,
-                fruit_in_clusters=sum(len(c) for c in clusters), leaves=len(leaves), distractors=records)
-    return Scene(objects, [Pose.identity()] * frames, lighting, exposure=exposure, info=info)
+                fruit_in_clusters=sum(len(c) for c in clusters), leaves=len(leaves), distractors=records,
+                white_balance=round(white_balance, 3), auto_exposure=round(auto_exposure, 3))
+    return Scene(objects, [Pose.identity()] * frames, lighting, exposure=exposure, info=info,
+                 white_balance=white_balance, auto_exposure=auto_exposure)
 
 
 SCENARIOS: dict[str, Scenario] = {

@@ -187,6 +187,11 @@ def _hysteresis(strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
     return keep[labels].view(np.uint8) * np.uint8(255)
 
 
+# Two fruit whose joining segment leaves their blob for more than this share of its length are not judged
+# touching (two ends of a crescent).
+MAX_OUTSIDE_SHARE = 0.25
+
+
 def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) -> list[np.ndarray]:
     """Split a blob of touching round fruit into one mask per fruit (distance transform, power diagram).
 
@@ -209,16 +214,29 @@ def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) ->
                   np.clip(np.rint(centres[:, 0]).astype(int), 0, dist.shape[1] - 1)]
     strong = values >= 0.4 * values.max()  # ridge points of an irregular blob are not fruit centres
     centres, values = centres[strong], values[strong]
-    t = np.linspace(0.0, 1.0, 25)[:, None]
     count = len(values)
     separable = np.zeros((count, count), bool)
     for i in range(count):
         for j in range(i):
+            length = float(np.hypot(*(centres[j] - centres[i])))
+            t = np.linspace(0.0, 1.0, max(25, int(np.ceil(length)) + 1))[:, None]
             line = np.rint(centres[i] + t * (centres[j] - centres[i])).astype(int)
-            neck = dist[line[:, 1], line[:, 0]].min()
-            # Touching fruit join through a narrow neck; a path that leaves the blob (two points on a
-            # crescent left by a leaf) or that does not narrow (one fruit) is no reason to split.
-            separable[i, j] = separable[j, i] = 0 < neck < neck_ratio * min(values[i], values[j])
+            along = dist[line[:, 1], line[:, 0]]
+            smaller = min(values[i], values[j])
+            # Touching fruit join through a narrow neck. Where their masks are ragged (a fruit's dark side
+            # failing the colour rule) the neck may lie off the segment between their centres, which then
+            # crosses a little background: they are still two when no path through the blob stays wider
+            # than the neck. A segment that is mostly outside the blob (two ends of a crescent left by a
+            # leaf) or a blob that does not narrow (one fruit) is no reason to split.
+            outside = np.count_nonzero(along == 0) / len(along)
+            if outside == 0:
+                separable[i, j] = along.min() < neck_ratio * smaller
+            elif outside <= MAX_OUTSIDE_SHARE:
+                wide = (dist >= neck_ratio * smaller).astype(np.uint8)
+                labels = cv2.connectedComponents(wide, connectivity=8)[1]
+                ends = [labels[int(round(c[1])), int(round(c[0]))] for c in (centres[i], centres[j])]
+                separable[i, j] = ends[0] != ends[1]
+            separable[j, i] = separable[i, j]
     # The most centres that are pairwise separable: greedily by depth, from each centre in turn. Amid three
     # or more touching fruit the blob is thickest at the gap between them (closed, filled): that maximum
     # joins every fruit, and starting from it alone would keep the cluster whole.
