@@ -22,9 +22,9 @@ wall has the same depth inside its outline as just outside it. So a detection is
 
 A detection that fails is flagged `not_fruit` with its reason; it stays in detections.csv but never
 sizes a fruit. Where there is too little depth inside or around it to judge, it is flagged
-`depth_unchecked` and is neither passed nor failed. An outline that borders no depth in several sectors
-(a fruit against the sky) is never called flat: there the convexity test decides, or, where the depth
-noise leaves the shape undecided, the detection is `depth_unchecked`.
+`depth_unchecked` and is neither passed nor failed: where too little of the outline has depth beyond
+it to call the detection flat, the convexity test decides, or, where the noise leaves the shape
+undecided too, the detection is `depth_unchecked`.
 """
 
 from __future__ import annotations
@@ -51,10 +51,6 @@ MIN_SECTOR_PIXELS = 3
 # stereo camera still reports a rim of the fruit's own depth a pixel or two past its outline (edge
 # fattening), which would read as no step at all.
 MIN_OUTER_VALID_SHARE = 0.5
-# A patch of a surface has that surface all round it. An outline that borders no depth in this many sectors
-# (the sky) is a body standing free, even where the few sectors with depth see its own surface run on past
-# a colour mask that stops short of its rim (a fruit in deep shade): it is not called flat.
-MIN_OPEN_SECTORS = 4
 BAND_GAP_PX = 2.0  # the bands start this far off the outline (mixed pixels, edge fattening)
 BAND_SHARE = 0.15  # band width, as a share of the region's radius (at least 3 px)
 # A surface whose fitted curvature is below this share of a sphere's of the detection's radius is not
@@ -92,7 +88,7 @@ class DepthCheck:
         size = _size_mm(detections, measurements, i, front, frame.intrinsics.fx)
         if o.size_mm is not None and np.isfinite(size) and not o.size_mm[0] <= size <= o.size_mm[1]:
             return Flag.NOT_FRUIT | Flag.IMPLAUSIBLE_SIZE
-        steps, open_sectors = _outline_steps(region, depth)
+        steps = _outline_steps(region, depth)
         if steps.size < MIN_SECTORS:
             return Flag.DEPTH_UNCHECKED
         fx = (frame.depth_intrinsics or frame.intrinsics).fx
@@ -103,7 +99,7 @@ class DepthCheck:
         looks_flat = behind < o.min_behind_share and steps.size >= MIN_SECTORS_FLAT
         curvature = _curvature(region, depth, window, frame.intrinsics, front, radius, sigma, o.noise_sigmas)
         largest = o.size_mm[1] if o.size_mm is not None else None
-        if looks_flat and open_sectors < MIN_OPEN_SECTORS and not _fruit_curvature(curvature, largest, o.noise_sigmas):
+        if looks_flat and not _fruit_curvature(curvature, largest, o.noise_sigmas):
             return Flag.NOT_FRUIT | Flag.FLAT
         convex = _convex(curvature, radius, o.noise_sigmas)
         if convex is False:
@@ -135,17 +131,16 @@ def _band_px(radius_px: float) -> float:
     return max(3.0, BAND_SHARE * radius_px)
 
 
-def _outline_steps(region: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, int]:
+def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """The depth step back across the outline (mm, positive: what lies outside is farther), one per
-    angular sector around the region's centre that has depth on both sides of the outline; and the
-    number of open sectors, those whose outer band is mostly without depth (the sky, beyond range).
+    angular sector around the region's centre that has depth on both sides of the outline.
 
     Each sector compares the median depth of a band just inside the outline with that of a band just
     outside it, both a couple of pixels off the outline (mixed pixels belong to neither). A tilted plane
     steps by almost nothing across it; a body in front of its surroundings by about its radius or more.
     """
     if not region.any():
-        return np.zeros(0), 0
+        return np.zeros(0)
     inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)
     outside_px = cv2.distanceTransform((region == 0).astype(np.uint8), cv2.DIST_L2, 3)
     rows, cols = np.nonzero(region)
@@ -162,13 +157,11 @@ def _outline_steps(region: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, i
         return np.minimum(((angle + np.pi) / (2 * np.pi) * SECTORS).astype(int), SECTORS - 1), depth[r, c]
 
     outer_sector, outer_depth = sectors(outer)
-    band_pixels = np.bincount(sectors(outer_all)[0], minlength=SECTORS)
-    valid_share = np.bincount(outer_sector, minlength=SECTORS) / np.maximum(band_pixels, 1)
-    seen = valid_share >= MIN_OUTER_VALID_SHARE
-    outside = np.where(seen, _sector_medians(outer_sector, outer_depth), np.nan)
+    valid_share = np.bincount(outer_sector, minlength=SECTORS) / np.maximum(
+        np.bincount(sectors(outer_all)[0], minlength=SECTORS), 1)
+    outside = np.where(valid_share >= MIN_OUTER_VALID_SHARE, _sector_medians(outer_sector, outer_depth), np.nan)
     steps = outside - _sector_medians(*sectors(inner))
-    open_sectors = int(np.sum(~seen & (band_pixels >= MIN_SECTOR_PIXELS)))
-    return steps[np.isfinite(steps)], open_sectors
+    return steps[np.isfinite(steps)]
 
 
 def _curvature(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], intrinsics: CameraIntrinsics,

@@ -17,7 +17,7 @@ class DepthCheckOptions(BaseModel):
     )
     size_mm: tuple[float, float] | None = Field(
         None, description="Plausible fruit size [smallest, largest] in mm (the larger of height and width), "
-        "e.g. [18, 140] for tomatoes; none: not checked.",
+        "e.g. [18, 120] for tomatoes; none: not checked.",
     )
     min_behind_share: float = Field(
         0.2, gt=0, le=1,

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 import yaml
-from conftest import make_frame, make_intrinsics
+from conftest import make_frame, make_intrinsics, sphere_depth_mm
 
 import fieldsize_builtin
 from fieldsize_builtin.detectors.color import ColorDetector, chroma_mask
@@ -147,9 +147,21 @@ def test_three_touching_fruit_in_a_triangle_split_into_three():
     assert all(found(det, c) for c in centres)
 
 
+def spheres_depth(circles_px, z_centre_mm: float = 600.0, wall_mm: float = 900.0) -> np.ndarray:
+    """Depth (mm) of spheres seen as the given (u, v, r) pixel circles, their centres at `z_centre_mm`."""
+    k = make_intrinsics()
+    depth = np.full((k.height, k.width), wall_mm)
+    for u, v, r in circles_px:
+        radius = r * z_centre_mm / k.fx
+        centre = np.array([(u - k.cx) * z_centre_mm / k.fx, (v - k.cy) * z_centre_mm / k.fy, z_centre_mm])
+        z, hit = sphere_depth_mm(k, centre, radius)
+        depth[hit] = np.minimum(depth[hit], z[hit])
+    return depth
+
+
 def test_a_big_fruit_and_a_small_one_half_in_shadow_split_though_the_segment_between_them_crosses_background():
     # The small fruit's dark lower half fails the colour rule; what is left of it touches the big one only
-    # along a thin strip, off the segment joining the two centres.
+    # along a thin strip, off the segment joining the two centres. Depth shows two bulges.
     color = np.empty((480, 640, 3), np.uint8)
     color[:] = FOLIAGE
     big, small = (250, 260, 70), (345, 230, 40)
@@ -157,9 +169,39 @@ def test_a_big_fruit_and_a_small_one_half_in_shadow_split_though_the_segment_bet
     lit = discs((480, 640), [small]) & (np.arange(480)[:, None] < small[1] + 22)
     color[lit] = FRUIT["ripe tomato"]
     color[233:252, 300:330] = FOLIAGE  # the two touch only above this gap, off the segment joining them
-    det = profile_detector().detect(make_frame(color))
-    assert len(det) == 2
-    assert found(det, big[:2]) and found(det, (small[0], small[1] - 15))
+    depth = spheres_depth([big, small])
+    assert len(profile_detector().detect(make_frame(color, depth_mm=depth))) == 2
+    # Without depth there is no telling two bulges from one fruit with a notch: it stays one blob.
+    assert len(profile_detector().detect(make_frame(color))) == 1
+
+
+def test_one_fruit_behind_a_stalk_is_not_split_across_it():
+    # A stalk in front of a fruit cuts its mask almost in two; the halves join only below it and the
+    # segment between their centres crosses the stalk. Depth shows one bulge (and the stalk nearer).
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    fruit = (320, 240, 70)
+    color[discs((480, 640), [fruit])] = FRUIT["ripe tomato"]
+    stalk = np.s_[160:295, 315:325]
+    color[stalk] = FOLIAGE
+    depth = spheres_depth([fruit])
+    depth[stalk] = 480.0
+    for frame in (make_frame(color, depth_mm=depth), make_frame(color)):
+        assert len(profile_detector().detect(frame)) == 1
+
+
+def test_one_fruit_whose_mask_pinches_is_split_only_without_depth():
+    # A pale band across one wide fruit fails the colour rule above and below its middle: the mask is two
+    # touching lobes and, by shape alone, two fruit. Depth shows one bulge.
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    r = 35
+    color[discs((480, 640), [(320 - r, 240, r), (320 + r, 240, r)])] = FRUIT["ripe tomato"]
+    one_fruit = spheres_depth([(320, 240, 2 * r)])
+    assert len(profile_detector().detect(make_frame(color, depth_mm=one_fruit))) == 1
+    assert len(profile_detector().detect(make_frame(color))) == 2
+    two_fruit = spheres_depth([(320 - r, 240, r), (320 + r, 240, r)])
+    assert len(profile_detector().detect(make_frame(color, depth_mm=two_fruit))) == 2
 
 
 def test_the_two_ends_of_a_crescent_stay_one_fruit():

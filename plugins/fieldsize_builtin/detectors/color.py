@@ -39,7 +39,12 @@ from fieldsize.protocols import PluginConfig
 from fieldsize.types import Detections, Flag, Frame
 from fieldsize_builtin._color_ranges import ColorRange, Degrees, Unit
 from fieldsize_builtin._common import moment_ellipse
-from fieldsize_builtin.detectors._depth_split import split_at_depth_edges
+from fieldsize_builtin.detectors._depth_split import (
+    D435_BASELINE_MM,
+    D435_FOCAL_PX,
+    D435_SUBPIXEL_PX,
+    split_at_depth_edges,
+)
 
 log = logging.getLogger("fieldsize")
 LabChroma = Annotated[float, Field(ge=-128.0, le=127.0)]
@@ -192,15 +197,18 @@ def _hysteresis(strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
 MAX_OUTSIDE_SHARE = 0.25
 
 
-def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) -> list[np.ndarray]:
+def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float, depth_mm: np.ndarray | None = None,
+                   focal_px: float | None = None) -> list[np.ndarray]:
     """Split a blob of touching round fruit into one mask per fruit (distance transform, power diagram).
 
     Each fruit is a maximum of the distance to the blob's outline. Two maxima are different fruit when
     the outline pinches between them: the distance along the segment joining them, which must stay inside
     the blob, dips below `neck_ratio` times the smaller maximum. An elongated single fruit has no such dip
-    and stays whole. The fruit kept are the most maxima that are pairwise different fruit (amid three
-    touching fruit the blob is thickest at the middle, a maximum that joins them all). Returns [mask] when
-    there is nothing to split.
+    and stays whole. With depth (mm, over the mask; `focal_px` in the mask's pixels), the depth between
+    them must also fall back as between two bulges (see `_two_bulges`), and then two maxima whose segment
+    crosses a little background are different fruit too where the blob narrows between them. The fruit kept are
+    the most maxima that are pairwise different fruit (amid three touching fruit the blob is thickest at
+    the middle, a maximum that joins them all). Returns [mask] when there is nothing to split.
     """
     roi = mask.astype(np.uint8)
     dist = cv2.distanceTransform(roi, cv2.DIST_L2, 5)
@@ -226,12 +234,17 @@ def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) ->
             # Touching fruit join through a narrow neck. Where their masks are ragged (a fruit's dark side
             # failing the colour rule) the neck may lie off the segment between their centres, which then
             # crosses a little background: they are still two when no path through the blob stays wider
-            # than the neck. A segment that is mostly outside the blob (two ends of a crescent left by a
-            # leaf) or a blob that does not narrow (one fruit) is no reason to split.
+            # than the neck and depth shows two bulges. A segment mostly outside the blob (two ends of a
+            # crescent left by a leaf) or a blob that does not narrow (one fruit) is no reason to split.
+            # Where depth can tell, it has the last word: one fruit whose mask pinches (a pale band failing
+            # the colour rule) or that a stalk in front cuts almost in two has one bulge.
             outside = np.count_nonzero(along == 0) / len(along)
+            bulges = None if depth_mm is None or not focal_px else _two_bulges(
+                depth_mm, line, centres[i], centres[j], smaller, focal_px)
             if outside == 0:
-                separable[i, j] = along.min() < neck_ratio * smaller
-            elif outside <= MAX_OUTSIDE_SHARE:
+                pinched = bool(along.min() < neck_ratio * smaller)
+                separable[i, j] = pinched and bulges is not False
+            elif outside <= MAX_OUTSIDE_SHARE and bulges:
                 wide = (dist >= neck_ratio * smaller).astype(np.uint8)
                 labels = cv2.connectedComponents(wide, connectivity=8)[1]
                 ends = [labels[int(round(c[1])), int(round(c[0]))] for c in (centres[i], centres[j])]
@@ -267,6 +280,43 @@ def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float) ->
     if any(part.sum() < smallest for part in parts):
         return [mask]  # a sliver is no fruit: the split was wrong
     return parts
+
+
+def _two_bulges(depth_mm: np.ndarray, line: np.ndarray, a: np.ndarray, b: np.ndarray, radius_px: float,
+                focal_px: float) -> bool | None:
+    """Whether the depth along the segment `line` from centre `a` to centre `b` crosses two surfaces.
+
+    Across one convex fruit depth is a convex function along any segment: it never lies behind the
+    straight line joining its values at the two ends (a stalk in front only brings it nearer). Between two
+    fruit it does: it falls back to their rims where they touch side by side, or steps back onto the one
+    behind. True where it lies behind that line by more than a quarter of the smaller radius and the
+    stereo noise; False where it nowhere lies behind it beyond the noise and somewhere bulges clearly in
+    front of it (one fruit's front between the two ends); None otherwise, or where too little has depth.
+    """
+    def around(c: np.ndarray) -> float:
+        r = max(1, int(0.3 * radius_px))
+        y, x = int(round(c[1])), int(round(c[0]))
+        patch = depth_mm[max(y - r, 0) : y + r + 1, max(x - r, 0) : x + r + 1]
+        valid = patch[np.isfinite(patch) & (patch > 0)]
+        return float(np.median(valid)) if valid.size else math.nan
+
+    z_a, z_b = around(a), around(b)
+    along = depth_mm[line[:, 1], line[:, 0]].astype(np.float64)
+    t = np.linspace(0.0, 1.0, len(line))
+    valid = np.isfinite(along) & (along > 0)
+    if not (np.isfinite(z_a) and np.isfinite(z_b)) or valid.sum() < 3:
+        return None
+    behind = np.sort(along[valid] - (z_a + t[valid] * (z_b - z_a)))
+    third = min(3, len(behind))  # the third largest and smallest: a stray pixel or two is no surface
+    rise, dip = float(behind[-third]), -float(behind[third - 1])
+    z = max(z_a, z_b)
+    noise = 3.0 * z * z * D435_SUBPIXEL_PX / (D435_FOCAL_PX * D435_BASELINE_MM)
+    radius_mm = radius_px * z / focal_px
+    if rise > max(noise, 0.25 * radius_mm):
+        return True
+    if rise <= noise and dip > max(noise, 0.1 * radius_mm):
+        return False
+    return None  # neither a fall-back nor a bulge between them clear of the noise: the shape decides
 
 
 def _outline_solidity(outline: np.ndarray) -> float:
@@ -475,6 +525,7 @@ class ColorDetector:
         self._chroma_bounds = self._lab_chroma_bounds()
         self._set_scale(float(config.downscale))
         self._area_scale = 1.0
+        self._fx: float | None = None
         self._warned_cap = False
 
     def _set_scale(self, s: float) -> None:
@@ -575,7 +626,8 @@ class ColorDetector:
         solidities = [solidity] if len(parts) == 1 and parts[0] is roi else _solidity_behind(parts, depth_mm)
         for part, part_solidity in zip(parts, solidities):
             if part_solidity < self.config.split_solidity:
-                out.extend(split_touching(part, min_radius, self.config.split_neck_ratio))
+                out.extend(split_touching(part, min_radius, self.config.split_neck_ratio, depth_mm,
+                                          self._fx / scale if self._fx else None))
             else:
                 out.append(part)
         return out
@@ -643,6 +695,7 @@ class ColorDetector:
             self._set_scale(s)
         reference = self.config.areas_at_fx
         self._area_scale = 1.0 if reference is None else (frame.intrinsics.fx / reference) ** 2
+        self._fx = frame.intrinsics.fx
         if s > 1:
             rgb = cv2.resize(rgb, (max(1, int(w / s)), max(1, int(h / s))), interpolation=cv2.INTER_AREA)
         mask = self._clean(self._colour_mask(rgb))

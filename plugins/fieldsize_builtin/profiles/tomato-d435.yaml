@@ -31,13 +31,13 @@ sizer:
 tracker:
   name: iou-3d             # one record per fruit in fruits.csv; track_id in detections.csv
 # Is each detection a fruit at all? A body that steps back from its surroundings along its outline, at
-# 0.15-2.5 m, 18-140 mm across (small cherry to large beefsteak tomatoes, with room for a size measured a
+# 0.15-2.5 m, 18-120 mm across (small cherry to large beefsteak tomatoes, with room for a size measured a
 # few mm short); what fails is flagged not_fruit, kept in detections.csv and left out of fruits.csv and
 # the sizes.
 depth_check:
   enabled: true
   distance_mm: [150, 2500]
-  size_mm: [18, 140]
+  size_mm: [18, 120]
 recording:
   rerun: true
   jpeg_quality: 85
