@@ -109,7 +109,9 @@ def _second_differences(n_frames: int, n_tracks: int):
 
 
 def _first_differences(n_frames: int, n_tracks: int):
-    """Rows P_f - P_{f-1}, with P_0 = 0 left out."""
+    """Rows P_f - P_{f-1}, with P_0 = 0 left out (none for a single frame: P_0 is the whole path)."""
+    if n_frames < 2:
+        return coo_matrix((0, n_frames - 1 + n_tracks))
     f = np.arange(1, n_frames)
     rows = np.concatenate([f - 1, f[1:] - 1])
     cols = np.concatenate([f - 1, f[1:] - 2])

@@ -6,7 +6,13 @@ its end, the tracks become the fruit table in three steps that share one camera 
 1. the camera's path along the row is estimated once, from all tracks so far (fieldsize.camera_motion);
 2. the tracker joins the fragments of one fruit's track in that path's row frame (`Tracker.join`);
 3. each joined track is fused into one fruit, positioned in the same row frame (fieldsize.fusion);
-   a track whose sightings the depth check found not to be fruit is left out, and counted apart.
+   a track whose sightings the depth check found not to be fruit is left out, and counted apart; so is
+   one that never had depth in any sighting where the depth check is on (it could not be told from
+   background, nor located).
+
+A run of a single frame (a photo) sizes each of its fruit from its one sighting (fusion's `min_sightings`
+is 1 there; the iou-3d tracker confirms every track of a single frame); a static scene (no camera motion)
+gives a still camera path.
 
 The periodic tables are spaced out so that making them costs at most MAX_TABLE_SHARE of a long survey's
 time (each one re-fuses every track so far, so it grows with the survey).
@@ -19,7 +25,7 @@ from dataclasses import replace
 
 from fieldsize.camera_motion import CameraPath, estimate_camera_path
 from fieldsize.fruit_table import FruitTable
-from fieldsize.fusion import fuse_all, is_fruit
+from fieldsize.fusion import fuse_all, is_fruit, unverifiable
 from fieldsize.fusion_options import FusionOptions
 from fieldsize.protocols import Tracker
 from fieldsize.tracks import Track
@@ -73,7 +79,14 @@ class FruitStage:
         self.last_path = path
         joined = self.tracker.join(tracks, path)
         fruit = [t for t in joined if is_fruit(t)]
-        fruits = fuse_all(fruit, self.options, path)
+        unchecked = [t for t in fruit if unverifiable(t)]
+        fruit = [t for t in fruit if not unverifiable(t)]
+        options = self.options
+        if self.frames == 1 and options.min_sightings > 1:
+            # a single frame (a photo) could size nothing: there each fruit is sized from its one sighting
+            options = options.model_copy(update={"min_sightings": 1})
+        fruits = fuse_all(fruit, options, path)
         self.tables += 1
         self.table_ms += (time.perf_counter() - started) * 1e3
-        return FruitTable(tuple(fruits), self.frames, final, self.world, not_fruit=len(joined) - len(fruit))
+        return FruitTable(tuple(fruits), self.frames, final, self.world,
+                          not_fruit=len(joined) - len(fruit) - len(unchecked), unverified=len(unchecked))

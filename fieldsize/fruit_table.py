@@ -20,7 +20,7 @@ class Fruit:
     height_ci95_mm: float  # half-width of the 95% interval
     width_ci95_mm: float
     mass_g: float
-    flags: tuple[str, ...]  # of: occluded, edge_cut, partial, few_sightings
+    flags: tuple[str, ...]  # of: occluded, edge_cut, partial, few_sightings, no_reference
     track_ids: tuple[int, ...] = ()  # every track id its detections carry (fruit_id first)
     row_center_mm: tuple[float, float, float] = (math.nan, math.nan, math.nan)  # in the row frame
     world_center_mm: tuple[float, float, float] | None = None  # in the world frame, when the survey has a mount
@@ -36,6 +36,7 @@ class FruitTable:
     final: bool
     world: bool = False
     not_fruit: int = 0  # tracks left out: the depth check found their sightings not to be fruit
+    unverified: int = 0  # tracks left out: no sighting had depth for the depth check to judge
 
     def __len__(self) -> int:
         return len(self.fruits)

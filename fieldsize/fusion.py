@@ -37,11 +37,22 @@ NOT_FOR_SIZE = (
 )
 
 
+def unverifiable(track: Track) -> bool:
+    """True for a track the depth check could never judge and that never had depth: no sighting had a
+    valid depth to locate it or to tell it from fruit-coloured background (a blob in the stereo shadow of a
+    nearer fruit). Counting it would be a guess; it is counted apart."""
+    both = int(Flag.NO_DEPTH | Flag.DEPTH_UNCHECKED)
+    return all((s.flags & both) == both for s in track.sightings)
+
+
 def is_fruit(track: Track) -> bool:
     """False for a track the depth check rejected: at least half of the sightings it could judge were not
     fruit (a background blob may pass now and then in the noise; a real fruit fails now and then when
-    leaves hide its outline, but not most of the time)."""
+    leaves hide its outline, but not most of the time); False too for a reference object (a tennis ball
+    of known size the `reference` sampler ranged by) in half or more of its sightings."""
     flags = np.array([s.flags for s in track.sightings], dtype=np.int64)
+    if np.mean((flags & int(Flag.REFERENCE)) != 0) >= 0.5:
+        return False
     judged = (flags & int(Flag.DEPTH_UNCHECKED)) == 0
     if not judged.any():
         return True
@@ -109,9 +120,16 @@ def t_interval(values: np.ndarray, weights: np.ndarray, mean: float) -> float:
     return float(scipy_stats.t.ppf(0.975, max(independent - 1, 2.0)) * math.sqrt(variance / independent))
 
 
-def relative_depth_sigma(z_mm: np.ndarray, focal_px: np.ndarray, options: FusionOptions) -> np.ndarray:
-    """sigma_z / z of a stereo camera at depth z (sigma_z = z^2 * subpixel / (f * B))."""
-    return np.asarray(z_mm) * options.subpixel / (np.asarray(focal_px) * options.baseline_mm)
+def relative_depth_sigma(
+    z_mm: np.ndarray, focal_px: np.ndarray, options: FusionOptions, own: np.ndarray | None = None
+) -> np.ndarray:
+    """sigma_z / z of a stereo camera at depth z (sigma_z = z^2 * subpixel / (f * B)); where `own` (the
+    sampler's relative depth sigma, e.g. of a reference-ranged photo) is finite, that instead."""
+    stereo = np.asarray(z_mm) * options.subpixel / (np.asarray(focal_px) * options.baseline_mm)
+    if own is None:
+        return stereo
+    own = np.asarray(own, dtype=np.float64)
+    return np.where(np.isfinite(own) & (own > 0), own, stereo)
 
 
 def quality_weights(sightings: list[Sighting], options: FusionOptions) -> np.ndarray:
@@ -119,7 +137,8 @@ def quality_weights(sightings: list[Sighting], options: FusionOptions) -> np.nda
     flags = np.array([s.flags for s in sightings], dtype=np.int64)
     fill = np.clip([s.depth_valid_fraction for s in sightings], 0.05, 1.0)
     z = np.array([s.center_mm[2] for s in sightings])
-    rel = relative_depth_sigma(z, np.array([s.focal_px for s in sightings]), options)
+    rel = relative_depth_sigma(z, np.array([s.focal_px for s in sightings]), options,
+                               np.array([s.depth_rel_sigma for s in sightings], float))
     sizes = np.array([[s.height_mm, s.width_mm] for s in sightings])
     usable = ((flags & int(NOT_FOR_SIZE)) == 0) & np.isfinite(sizes).all(axis=1) & np.isfinite(rel) & (rel > 0)
     weights = np.where(usable, fill / np.where(usable, rel, 1.0) ** 2, 0.0)
@@ -160,7 +179,8 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
             continue
         v, w = values[used], weights[used]
         mean = huber_mean(v, w)
-        rel = relative_depth_sigma(centers[used, 2], np.array([x.focal_px for x in s])[used], options)
+        rel = relative_depth_sigma(centers[used, 2], np.array([x.focal_px for x in s])[used], options,
+                                   np.array([x.depth_rel_sigma for x in s], float)[used])
         model_sigma = math.sqrt(np.sum((w * v * rel) ** 2)) / w.sum()
         spread = t_interval(v, w, mean)
         floor = options.systematic_fraction * mean
@@ -174,6 +194,8 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
         fruit_flags.append("edge_cut")
     if partial:
         fruit_flags.append("partial")
+    elif not sized and np.all((flags & int(Flag.NO_REFERENCE)) != 0):
+        fruit_flags.append("no_reference")  # an RGB-only photo without a reference object to range it by
     elif not sized:
         fruit_flags.append("few_sightings")
     votes = Counter(x.class_name for x in s)

@@ -31,6 +31,7 @@ class SurveyStats:
     empty_depth_frames: int = 0  # frames whose depth image holds no valid pixel at all
     detections: int = 0
     not_fruit: int = 0  # detections the depth check found not to be fruit (never sized into the summary)
+    references: int = 0  # reference objects of known size (the `reference` sampler): never counted as fruit
     sized: int = 0
     heights_mm: list[float] = field(default_factory=list)
     widths_mm: list[float] = field(default_factory=list)
@@ -42,9 +43,11 @@ class SurveyStats:
     fruits: int | None = None  # fused tracks, when the survey tracks fruit
     fruits_sized: int | None = None
     tracks_not_fruit: int | None = None  # tracks left out of the fruit table: their sightings were not fruit
+    tracks_unverified: int | None = None  # tracks left out: never any depth for the depth check to judge
     fruit_tables: int | None = None  # fruit tables the fruit stage made (periodic and final)
     camera_paths: int | None = None  # camera paths it estimated for them
     fruit_table_ms: float | None = None  # time it spent on them, in all
+    registration: dict[str, Any] | None = None  # fieldsize.registration_check's summary, for frames with depth
 
     def add(self, result: FrameResult) -> None:
         self.frames += 1
@@ -54,7 +57,9 @@ class SurveyStats:
         m = result.measurements
         not_fruit = (result.flags & int(Flag.NOT_FRUIT)) != 0
         self.not_fruit += int(not_fruit.sum())
-        ok = np.isfinite(m.height_mm) & np.isfinite(m.width_mm) & ~not_fruit
+        reference = (result.flags & int(Flag.REFERENCE)) != 0
+        self.references += int(reference.sum())
+        ok = np.isfinite(m.height_mm) & np.isfinite(m.width_mm) & ~not_fruit & ~reference
         self.sized += int(ok.sum())
         self.heights_mm.extend(m.height_mm[ok].tolist())
         self.widths_mm.extend(m.width_mm[ok].tolist())
@@ -88,6 +93,7 @@ class SurveyStats:
             "empty_depth_frames": self.empty_depth_frames,
             "detections": self.detections,
             "not_fruit": self.not_fruit,
+            "references": self.references,
             "sized": self.sized,
             "height_mm": stats(self.heights_mm),
             "width_mm": stats(self.widths_mm),
@@ -95,9 +101,11 @@ class SurveyStats:
             "fruits": self.fruits,
             "fruits_sized": self.fruits_sized,
             "tracks_not_fruit": self.tracks_not_fruit,
+            "tracks_unverified": self.tracks_unverified,
             "fruit_tables": self.fruit_tables,
             "camera_paths": self.camera_paths,
             "fruit_table_ms": None if self.fruit_table_ms is None else round(self.fruit_table_ms, 2),
+            "registration": self.registration,
             "classes": self.classes,
             "flags": self.flags,
             "frames_per_s": None if math.isnan(self.fps) else round(self.fps, 2),

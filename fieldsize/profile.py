@@ -3,15 +3,26 @@
 Validation has two phases: the profile's own shape (this module's models), then each plugin's options
 against that plugin's `Config` (in `build_plugins`), so an error names its path, e.g.
 `detector.options.min_area: Input should be greater than 0`. Where profiles are found: profile_files.
+
+Paths in a profile (a plugin option typed as a path, such as a detector's `model` or `class_names_file`,
+and `calibration.file`) have `~` and environment variables (`$VAR`, `${VAR}`) expanded, and a relative
+path is taken from the folder of the profile file (its real folder, symlinks followed), not from the
+current folder, so a profile works from wherever fieldsize runs. A path option must name an existing file
+or folder; the error names the path as written and as resolved. A profile parsed from text without a
+file (`parse`) takes relative paths from the current folder.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
+import types
+import typing
+from collections.abc import Sequence
+from pathlib import Path, PurePath
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
 from fieldsize import registry
 from fieldsize.calibrate.gate import CalibrationGate
@@ -97,9 +108,49 @@ class Profile(BaseModel):
     grades: dict[str, GradeScheme] = Field(
         default_factory=dict, description="Named size-class schemes for `fieldsize export`; the first is the default."
     )
+    _folder: Path | None = PrivateAttr(None)  # the profile file's folder, set by `load`: relative paths start there
+
+    @property
+    def folder(self) -> Path | None:
+        """The folder relative paths in the profile are taken from (None: the current folder)."""
+        return self._folder
 
 
-def parse(text: str, source: str = "<profile>", default_name: str = "profile") -> Profile:
+def parse_override(text: str) -> tuple[str, Any]:
+    """`detector.options.conf=0.3` -> ("detector.options.conf", 0.3): the value is read as YAML."""
+    path, sep, value = text.partition("=")
+    path = path.strip()
+    if not sep or not path or "" in path.split("."):
+        raise ConfigError(f"--set {text!r}: expected PATH=VALUE, e.g. detector.options.conf=0.3")
+    try:
+        return path, yaml.safe_load(value)
+    except yaml.YAMLError:
+        raise ConfigError(f"{path}: value {value!r} is not valid YAML") from None
+
+
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Set each `PATH=VALUE` (dotted path into the profile's mapping); missing sections are created."""
+    for text in overrides:
+        path, value = parse_override(text)
+        *parents, leaf = path.split(".")
+        node = data
+        for depth, key in enumerate(parents):
+            child = node.get(key)
+            if child is None:
+                child = node[key] = {}
+            elif not isinstance(child, dict):
+                where = ".".join(parents[: depth + 1])
+                raise ConfigError(f"{path}: {where} is a {type(child).__name__}, not a section with options")
+            node = child
+        node[leaf] = value
+    return data
+
+
+def parse(
+    text: str, source: str = "<profile>", default_name: str = "profile", overrides: Sequence[str] = ()
+) -> Profile:
+    """The profile in `text`, with `overrides` (`PATH=VALUE`, as `survey --set` gives them) applied
+    before validation, so that an override is checked as the file is."""
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -109,6 +160,9 @@ def parse(text: str, source: str = "<profile>", default_name: str = "profile") -
         raise ConfigError(f"{source}: malformed YAML{where}: {problem}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a profile must be a YAML mapping, got {type(data).__name__}")
+    if overrides:
+        data = apply_overrides(data, overrides)
+        source = f"{source} with --set"
     data.setdefault("name", default_name)
     try:
         return Profile.model_validate(data)
@@ -116,20 +170,101 @@ def parse(text: str, source: str = "<profile>", default_name: str = "profile") -
         raise ConfigError(f"{source}: {format_validation_error('', exc)}") from None
 
 
-def load(name_or_path: str) -> tuple[Profile, Path]:
+def load(name_or_path: str, overrides: Sequence[str] = ()) -> tuple[Profile, Path]:
     path = resolve(name_or_path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"cannot read profile {path}: {exc.strerror}") from None
-    return parse(text, source=str(path), default_name=path.stem), path
+    prof = parse(text, source=str(path), default_name=path.stem, overrides=overrides)
+    prof._folder = profile_folder(path)
+    return prof, path
+
+
+def profile_folder(path: Path) -> Path:
+    """The folder a profile file's relative paths start from: its own, with symlinks followed (so that a
+    profile reached through the ./profiles link takes paths from where it really is)."""
+    return Path(os.path.abspath(path)).parent.resolve()
+
+
+def expand_path(written: str | os.PathLike[str], base: Path | None) -> Path:
+    """A path as a profile writes it, with ~ and environment variables expanded, relative to `base` (the
+    profile's folder; None: the current folder), absolute."""
+    path = Path(os.path.expanduser(os.path.expandvars(os.fspath(written))))
+    if not path.is_absolute():
+        path = (base if base is not None else Path.cwd()) / path
+    return Path(os.path.normpath(path))  # '..' folded; the file itself is named as written (a link stays one)
+
+
+def _is_path_type(annotation: Any) -> bool:
+    """Whether an option's type is a path, or a path among alternatives (Path | None)."""
+    if isinstance(annotation, type) and issubclass(annotation, PurePath):
+        return True
+    origin = typing.get_origin(annotation)
+    if origin in (typing.Union, types.UnionType) or origin is typing.Annotated:
+        return any(_is_path_type(arg) for arg in typing.get_args(annotation))
+    return False
+
+
+def _is_path_list_type(annotation: Any) -> bool:
+    origin = typing.get_origin(annotation)
+    if origin in (list, tuple):
+        return any(_is_path_type(arg) for arg in typing.get_args(annotation) if arg is not Ellipsis)
+    if origin in (typing.Union, types.UnionType):
+        return any(_is_path_list_type(arg) for arg in typing.get_args(annotation))
+    return False
+
+
+def resolve_path_options(config_cls: Any, options: dict[str, Any], base: Path | None, where: str) -> dict[str, Any]:
+    """`options` with every path-typed option expanded and made absolute against `base` (module doc).
+    ConfigError, naming the path as written and as resolved, when one does not exist."""
+    fields = getattr(config_cls, "model_fields", None)
+    if not isinstance(fields, dict):
+        return options
+    out = dict(options)
+
+    def resolved(key: str, written: Any) -> Any:
+        if not isinstance(written, (str, os.PathLike)):
+            return written  # not a path: the plugin's Config reports it
+        path = expand_path(written, base)
+        if not path.exists():
+            origin = f"the profile's folder {base}" if base is not None else "the current folder"
+            raise ConfigError(
+                f"{where}.{key}: file not found: {os.fspath(written)} (resolved to {path}; a relative path is "
+                f"taken from {origin})"
+            )
+        return str(path)
+
+    for key, info in fields.items():
+        names = [key] + ([info.alias] if getattr(info, "alias", None) else [])
+        for name in names:
+            if name not in out or out[name] is None:
+                continue
+            if _is_path_type(info.annotation):
+                out[name] = resolved(name, out[name])
+            elif _is_path_list_type(info.annotation) and isinstance(out[name], list):
+                out[name] = [resolved(f"{name}[{i}]", v) for i, v in enumerate(out[name])]
+    return out
+
+
+def _load_plugin(kind: str, ref: PluginRef, where: str, base: Path | None) -> Any:
+    def prepare(cls: type, options: dict[str, Any]) -> dict[str, Any]:
+        return resolve_path_options(getattr(cls, "Config", None), options, base, where)
+
+    return registry.load(kind, ref.name, ref.options, where, prepare=prepare)
+
+
+def build_detector(profile: Profile) -> Any:
+    """The profile's detector alone, configured as `build_plugins` configures it."""
+    return _load_plugin("detectors", profile.detector, "detector.options", profile.folder)
 
 
 def build_plugins(profile: Profile) -> tuple[Any, Any, Any]:
-    """Phase two: load and configure the detector, sampler and sizer the profile names."""
-    detector = registry.load("detectors", profile.detector.name, profile.detector.options, "detector.options")
-    sampler = registry.load("samplers", profile.sampler.name, profile.sampler.options, "sampler.options")
-    sizer = registry.load("sizers", profile.sizer.name, profile.sizer.options, "sizer.options")
+    """Phase two: load and configure the detector, sampler and sizer the profile names (path options
+    taken from the profile's folder: the module doc)."""
+    detector = build_detector(profile)
+    sampler = _load_plugin("samplers", profile.sampler, "sampler.options", profile.folder)
+    sizer = _load_plugin("sizers", profile.sizer, "sizer.options", profile.folder)
     return detector, sampler, sizer
 
 
@@ -137,7 +272,7 @@ def build_tracker(profile: Profile) -> Any:
     """The profile's tracker, or None when it tracks nothing."""
     if profile.tracker is None:
         return None
-    return registry.load("trackers", profile.tracker.name, profile.tracker.options, "tracker.options")
+    return _load_plugin("trackers", profile.tracker, "tracker.options", profile.folder)
 
 
 def check(name_or_path: str) -> tuple[Profile, Path]:

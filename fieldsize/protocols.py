@@ -39,6 +39,10 @@ class Detector(Protocol):
 
 @runtime_checkable
 class Sampler(Protocol):
+    """Where each detection is in depth. A sampler that never reads the depth image declares
+    `needs_depth = False` (a class attribute; an instance may set its own from its options); one that does
+    not declare it needs depth, and the survey refuses an input without depth (colour images alone) for it."""
+
     Config: ClassVar[type[BaseModel]]
 
     def __init__(self, config: BaseModel) -> None: ...

@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import logging
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
 from typing import Any
@@ -142,11 +143,20 @@ def load_class(kind: str, name: str) -> PluginInfo:
     return PluginInfo(kind, name, ep.value, dist, version, cls=cls)
 
 
-def load(kind: str, name: str, options: dict[str, Any] | None = None, where: str | None = None) -> Any:
-    """Instantiate plugin `name` with validated `options`. `where` prefixes error paths (`sampler.options`)."""
+def load(
+    kind: str,
+    name: str,
+    options: dict[str, Any] | None = None,
+    where: str | None = None,
+    prepare: Callable[[type, dict[str, Any]], dict[str, Any]] | None = None,
+) -> Any:
+    """Instantiate plugin `name` with validated `options`. `where` prefixes error paths (`sampler.options`).
+    `prepare(cls, options)`, when given, returns the options to validate (e.g. paths made absolute)."""
     info = load_class(kind, name)
     assert info.cls is not None
     where = where or f"{kind[:-1]}.options"
+    if prepare is not None:
+        options = prepare(info.cls, dict(options or {}))
     try:
         config = info.cls.Config.model_validate(options or {})
     except ValidationError as exc:

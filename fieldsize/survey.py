@@ -12,8 +12,9 @@ disk, Ctrl-C) the outputs hold every finished frame and the manifest says how th
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -24,6 +25,7 @@ from fieldsize.depth_check import DepthCheck
 from fieldsize.errors import FieldsizeError, SinkError, SourceError
 from fieldsize.fruit_stage import FruitStage
 from fieldsize.pipeline import Measuring, SurveyStats, run
+from fieldsize.registration_check import RegistrationCheck
 from fieldsize.sinks import CsvSink, FruitsSink, ManifestWriter, RerunSink
 from fieldsize.sources import open_source
 from fieldsize.survey_end import end_survey
@@ -45,11 +47,58 @@ class SurveyOutputs:
     warnings: list[str] = field(default_factory=list)  # calibration problems the profile lets pass
 
 
-def prepare_out_dir(out_dir: Path) -> SurveyOutputs:
+# What a survey (and `fieldsize review`, its review.rbl) writes into the run folder: the files that
+# replacing a run removes first, so that nothing of the earlier run is left beside the new one.
+RUN_FILES = ("manifest.json", "detections.csv", "fruits.csv", "recording.rrd", "review.rbl", ".manifest.json.tmp")
+RUN_MARKERS = ("manifest.json", "detections.csv")  # a folder holding one of these holds a run
+
+
+class RunExistsError(SinkError):
+    """The output folder already holds a run, and the survey was not asked to replace it."""
+
+
+def check_out_dir(out_dir: Path, overwrite: bool) -> None:
+    """Refuse a folder that holds an earlier run unless `overwrite`: a run is never replaced silently."""
+    found = next((name for name in RUN_MARKERS if (out_dir / name).exists()), None)
+    if found is not None and not overwrite:
+        raise RunExistsError(
+            f"{out_dir} already holds a run ({found}): choose another --out, or give --overwrite to replace it"
+        )
+
+
+def remove_run_files(out_dir: Path) -> None:
+    """Remove an earlier run's files (RUN_FILES only: anything else in the folder is the user's)."""
+    for name in RUN_FILES:
+        path = out_dir / name
+        try:
+            path.unlink(missing_ok=True)
+        except OSError as exc:
+            raise SinkError(f"cannot remove {path} of the earlier run: {exc.strerror or exc}") from None
+
+
+@contextlib.contextmanager
+def made_out_dir(out_dir: Path) -> Iterator[None]:
+    """Create `out_dir` and its missing parents; when the run fails before writing anything into them,
+    remove the folders this run created, so that a failed run leaves no empty folder behind. A folder
+    that was there before, or that holds anything, is never removed."""
+    created = [p for p in (out_dir, *out_dir.parents) if not p.exists()]  # deepest first
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SinkError(f"cannot create output folder {out_dir}: {exc.strerror}") from None
+    try:
+        yield
+    except BaseException:
+        for folder in created:
+            try:
+                folder.rmdir()  # fails, and so keeps the folder, unless it is empty
+            except OSError:
+                break
+        raise
+
+
+def prepare_out_dir(out_dir: Path) -> SurveyOutputs:
+    """The run's output paths (the folder is made when the input opens: made_out_dir)."""
     return SurveyOutputs(out_dir, out_dir / "detections.csv", out_dir / "recording.rrd", out_dir / "manifest.json")
 
 
@@ -57,10 +106,42 @@ class EmptyInputError(SourceError):
     """The input played to the end but held nothing to measure (no frames, or no depth at all)."""
 
 
-def check_measured(stats: SurveyStats, input_spec: str) -> None:
+def depth_free_samplers() -> list[str]:
+    """The installed samplers that declare `needs_depth = False`."""
+    from fieldsize import registry
+
+    return [
+        info.name
+        for info in registry.discover(["samplers"])
+        if info.ok and getattr(info.cls, "needs_depth", True) is False
+    ]
+
+
+def check_depth_input(measuring: Measuring, source: Source, input_spec: str, warn: Callable[[str], None]) -> Measuring:
+    """For an input without depth (colour images alone, `source.has_depth` False): refuse it when the
+    profile's sampler needs depth (it does unless it declares `needs_depth = False`); else the measuring
+    chain without the depth check, which would find nothing to look at."""
+    if getattr(source, "has_depth", True):
+        return measuring
+    sampler = measuring.sampler
+    if getattr(sampler, "needs_depth", True):
+        name = getattr(sampler, "plugin_name", type(sampler).__name__)
+        free = [f"'{n}'" for n in depth_free_samplers()]
+        example = f", e.g. one with sampler {' or '.join(free)}" if free else ""
+        raise SourceError(
+            f"this profile's sampler '{name}' needs depth; the input has none ({input_spec} holds colour images "
+            f"only): use a profile whose sampler needs no depth{example}"
+        )
+    if measuring.depth_check is not None:
+        warn(f"{input_spec} has no depth: the profile's depth check is off for this survey")
+        return dataclasses.replace(measuring, depth_check=None)
+    return measuring
+
+
+def check_measured(stats: SurveyStats, input_spec: str, has_depth: bool = True) -> None:
     if stats.frames == 0:
         raise EmptyInputError(f"{input_spec} holds no frames")
-    if stats.empty_depth_frames == stats.frames:
+    if has_depth and stats.empty_depth_frames == stats.frames:
         raise EmptyInputError(
             f"depth is empty (all zero) in all {stats.frames} frames of {input_spec}: "
             "nothing could be located (is the depth stream recorded and the emitter on?)"
@@ -92,9 +173,16 @@ def survey(
     max_frames: int | None = None,
     rerun: bool | None = None,
     on_warning: Callable[[str], None] | None = None,
+    overrides: Sequence[str] = (),
+    overwrite: bool = False,
 ) -> tuple[SurveyStats, SurveyOutputs]:
-    """Run one survey. Raises FieldsizeError (after ending every output) when the run cannot finish."""
-    prof, prof_path = profiles.load(profile_name)
+    """Run one survey. Raises FieldsizeError (after ending every output) when the run cannot finish.
+
+    `overrides` are `PATH=VALUE` settings applied to the profile before it is validated (`--set`), recorded
+    in the manifest as given. An `out_dir` holding a run is refused unless `overwrite`; with it, the
+    earlier run's files are removed once the input has opened."""
+    check_out_dir(out_dir, overwrite)
+    prof, prof_path = profiles.load(profile_name, overrides)
     gate: GateResult | None = check_gate(prof.calibration, prof_path.parent) if prof.calibration else None
     detector, sampler, sizer = profiles.build_plugins(prof)
     tracker = profiles.build_tracker(prof)
@@ -105,20 +193,27 @@ def survey(
     if tracker is not None:
         outputs.fruits_csv = out_dir / "fruits.csv"
     calibration = gate.calibration if gate else None
+
+    def emit_warning(warning: str) -> None:
+        outputs.warnings.append(warning)
+        if on_warning is not None:
+            on_warning(warning)
+        else:
+            logging.getLogger("fieldsize").warning("warning: %s", warning)
+
     if gate:
-        outputs.warnings = list(gate.warnings)
         for warning in gate.warnings:
-            if on_warning is not None:
-                on_warning(warning)
-            else:
-                logging.getLogger("fieldsize").warning("warning: %s", warning)
+            emit_warning(warning)
     mount = calibration.mount if calibration else None
     world = WorldFrame(mount) if mount is not None else None
     depth_check = DepthCheck(prof.depth_check) if prof.depth_check.enabled else None
     measuring = Measuring(detector, sampler, sizer, prof.mass, world, depth_check)
     fruit_stage = FruitStage(tracker, prof.fusion, world=world is not None) if tracker is not None else None
     stats = SurveyStats()
-    with open_source(input_spec) as source:
+    with made_out_dir(out_dir), open_source(input_spec) as source:
+        measuring = check_depth_input(measuring, source, input_spec, emit_warning)
+        if overwrite:
+            remove_run_files(out_dir)
         if on_start is not None:
             on_start(source)
         with contextlib.ExitStack() as stack:
@@ -140,6 +235,7 @@ def survey(
                     source_info=source.info,
                 )
             )
+            manifest.update(profile_overrides=list(overrides))
             if gate:
                 manifest.update(calibration=gate.manifest_entry())
             sinks: list[Sink] = [stack.enter_context(CsvSink(outputs.detections_csv, world_columns=world is not None))]
@@ -150,11 +246,14 @@ def survey(
                     RerunSink(outputs.recording, jpeg_quality=prof.recording.jpeg_quality, log_depth=prof.recording.depth)
                 ))
             sinks.append(manifest)
+            registration = RegistrationCheck(getattr(source, "raw_depth", None), emit_warning, stats=stats)
             try:
                 frames = corrected_frames(source, calibration.depth_correction if calibration else None)
+                frames = registration.watch(frames)
                 run(frames, measuring, sinks, fruit_stage, source_timings=source.timings_ms, on_frame=on_frame,
                     max_frames=max_frames, stats=stats)
-                check_measured(stats, input_spec)
+                registration.finish()
+                check_measured(stats, input_spec, getattr(source, "has_depth", True))
             except BaseException as exc:
                 end_quietly(sinks, stats, failure_status(exc), fruit_stage)
                 if not isinstance(exc, FieldsizeError) or stats.frames == 0 or isinstance(exc, EmptyInputError):

@@ -40,6 +40,7 @@ def end_survey(sinks: Sequence[Sink], stats: SurveyStats, status: str, fruit_sta
         fruits = fruit_stage.finish()
         stats.fruits, stats.fruits_sized = len(fruits), fruits.sized
         stats.tracks_not_fruit = fruits.not_fruit
+        stats.tracks_unverified = fruits.unverified
         stats.fruit_tables, stats.camera_paths = fruit_stage.tables, fruit_stage.path_solves
         stats.fruit_table_ms = fruit_stage.table_ms
     end = SurveyEnd(" ".join(status.split()), stats.to_dict(), fruits)

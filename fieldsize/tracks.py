@@ -29,6 +29,7 @@ class Sighting:
     xyxy: tuple[float, float, float, float] = (np.nan, np.nan, np.nan, np.nan)  # the detection's box
     outline_visible: float = np.nan  # share of the outline where the fruit really ends (NaN: not known)
     world_mm: tuple[float, float, float] | None = None  # centre in the world frame, when the survey has a mount
+    depth_rel_sigma: float = np.nan  # the sampler's own relative depth uncertainty (reference ranging); NaN: stereo model
 
 
 @dataclass
@@ -54,6 +55,11 @@ def sightings(result: FrameResult) -> list[Sighting]:
     mass = meas.mass_g if meas.mass_g is not None else np.full(len(result), np.nan)
     visible = samples.outline_visible if samples.outline_visible is not None else np.full(len(result), np.nan)
     world = meas.world_mm
+    if samples.depth_sigma_mm is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel_sigma = samples.depth_sigma_mm / samples.depth_mm
+    else:
+        rel_sigma = np.full(len(result), np.nan)
     return [
         Sighting(
             frame=frame.index,
@@ -69,6 +75,7 @@ def sightings(result: FrameResult) -> list[Sighting]:
             xyxy=tuple(float(v) for v in det.xyxy[i]),  # type: ignore[arg-type]
             outline_visible=float(visible[i]),
             world_mm=None if world is None else (float(world[i, 0]), float(world[i, 1]), float(world[i, 2])),
+            depth_rel_sigma=float(rel_sigma[i]),
         )
         for i in range(len(result))
     ]

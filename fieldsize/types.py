@@ -36,6 +36,10 @@ class Flag(enum.IntFlag):
     IMPLAUSIBLE_SIZE = enum.auto()  # its metric size lies outside the profile's range for the fruit
     DEPTH_UNCHECKED = enum.auto()  # too little depth inside or around it to check it
     NOT_CONVEX = enum.auto()  # steps back at its outline but its surface does not bulge like a fruit's: a flat board
+    # RGB-only ranging by a reference object of known size (the `reference` sampler)
+    REFERENCE = enum.auto()  # a reference object (e.g. a tennis ball), not a fruit: never counted, sized or exported
+    RANGED_BY_REFERENCE = enum.auto()  # its distance is that of a reference of known size (nearest, or their plane)
+    NO_REFERENCE = enum.auto()  # no usable reference in the frame to range it by: not sized
 
     @classmethod
     def describe(cls, value: int) -> str:
@@ -295,6 +299,8 @@ class DepthSamples(_Record):
     whole fruit's box (pixel-edge coordinates) when the sampler completed an outline partly hidden
     by something nearer, so that a sizer need not do that again. `outline_visible` is the share of the
     mask's outline where the fruit really ends (1: nothing hides it), for weighing views of one fruit.
+    `depth_sigma_mm` is the 1-sigma uncertainty of `depth_mm` where the sampler models it (a reference-ranged
+    photo); fusion then uses it instead of the stereo depth-noise model.
     """
 
     depth_mm: np.ndarray
@@ -306,10 +312,11 @@ class DepthSamples(_Record):
     radius_mm: np.ndarray | None = None
     silhouette_xyxy: np.ndarray | None = None
     outline_visible: np.ndarray | None = None
+    depth_sigma_mm: np.ndarray | None = None  # (N,) 1-sigma of depth_mm where the sampler knows it (NaN: not)
 
     _row_fields: ClassVar[tuple[str, ...]] = (
         "depth_mm", "valid_fraction", "pixel", "flags", "region", "center_mm", "radius_mm", "silhouette_xyxy",
-        "outline_visible",
+        "outline_visible", "depth_sigma_mm",
     )
 
     def __post_init__(self) -> None:
@@ -343,6 +350,10 @@ class DepthSamples(_Record):
             visible = np.asarray(self.outline_visible, dtype=np.float64).reshape(-1)
             _check("depth_samples.outline_visible", visible, (None,), n)
             object.__setattr__(self, "outline_visible", visible)
+        if self.depth_sigma_mm is not None:
+            sigma = np.asarray(self.depth_sigma_mm, dtype=np.float64).reshape(-1)
+            _check("depth_samples.depth_sigma_mm", sigma, (None,), n)
+            object.__setattr__(self, "depth_sigma_mm", sigma)
 
     @classmethod
     def empty(cls) -> DepthSamples:

@@ -12,8 +12,27 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then
     echo "installing libusb-1.0-0 (needed by pyrealsense2)"
     SUDO=""
     if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-    $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq libusb-1.0-0
+    # Another apt (unattended upgrades on a fresh machine) may hold the lock: wait for it (up to 120 s a
+    # try, APT_LOCK_TIMEOUT), try three times, then say what to run by hand.
+    LOCK_TIMEOUT="${APT_LOCK_TIMEOUT:-120}"
+    apt_retry() {
+        local try
+        for try in 1 2 3; do
+            if $SUDO env DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout="$LOCK_TIMEOUT" "$@"; then
+                return 0
+            fi
+            if [ "$try" -lt 3 ]; then
+                echo "apt-get $1 failed (try $try of 3; another apt may hold the lock): retrying in 10 s" >&2
+                sleep 10
+            fi
+        done
+        return 1
+    }
+    if ! apt_retry update -qq || ! apt_retry install -y -qq libusb-1.0-0; then
+        echo "error: could not install libusb-1.0-0 with apt-get (is another apt or unattended-upgrade running?)." >&2
+        echo "Run by hand, then run this script again:  sudo apt-get update && sudo apt-get install -y libusb-1.0-0" >&2
+        exit 1
+    fi
 fi
 
 if [ ! -x "$VENV/bin/python" ]; then

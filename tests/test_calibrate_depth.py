@@ -397,7 +397,8 @@ def test_a_check_logs_its_frames_and_report_to_rerun(tmp_path):
     from fieldsize.sinks import read_rrd_summary
     from fieldsize.synth import generate
 
-    rec = generate("wall", tmp_path / "wall.db3", frames=4, seed=0).recording
+    # One distance: depth-quality refuses a recording through several (tests/test_calibration_walkthrough.py).
+    rec = generate("wall", tmp_path / "wall.db3", frames=4, seed=0, distances_mm=(1000.0,)).recording
     rrd = tmp_path / "dq.rrd"
     result = CliRunner().invoke(app, ["calibrate", "depth-quality", str(rec), "--rrd", str(rrd), "--report",
                                       str(tmp_path / "dq.json")])
@@ -419,7 +420,7 @@ def test_a_plane_check_logs_its_roi_and_fitted_points(tmp_path):
     from fieldsize.cli.app import app
     from fieldsize.synth import generate
 
-    rec = generate("wall", tmp_path / "wall.db3", frames=3, seed=1).recording
+    rec = generate("wall", tmp_path / "wall.db3", frames=3, seed=1, distances_mm=(800.0,)).recording
     rrd = tmp_path / "dq.rrd"
     CliRunner().invoke(app, ["calibrate", "depth-quality", str(rec), "--rrd", str(rrd)])
     store = rr.chunk.RrdReader(rrd).stream().collect()

@@ -247,8 +247,11 @@ def test_what_is_not_fruit_stays_in_the_detections_but_not_in_the_fruit_table_or
     zf, hitf = sphere_depth_mm(K, far_at, 40.0)
     depth[gap] = 3300.0
     depth[hitf] = zf[hitf]
+    shadow = box_of((-450.0, 550.0, 2400.0), 40.0)  # a blob in a stereo shadow: no depth in or around it
+    sx1, sy1, sx2, sy2 = (int(v) for v in shadow)
+    depth[sy1 - 10 : sy2 + 10, sx1 - 10 : sx2 + 10] = 0.0
     frames = [make_frame(depth_mm=depth, index=k) for k in range(8)]
-    boxes = [box_of(fruit, 35.0), box_of(huge, 150.0), patch, box_of(far_at, 40.0)]
+    boxes = [box_of(fruit, 35.0), box_of(huge, 150.0), patch, box_of(far_at, 40.0), shadow]
     measuring = Measuring(FixedBoxes(boxes), registry.load("samplers", "bbox-median"),
                           registry.load("sizers", "bbox-thin-lens"), depth_check=DepthCheck(TOMATO))
     stage = FruitStage(registry.load("trackers", "iou-3d", {"min_hits": 3}), FusionOptions())
@@ -258,13 +261,15 @@ def test_what_is_not_fruit_stays_in_the_detections_but_not_in_the_fruit_table_or
         run(frames, measuring, sinks, stage, stats=stats)
         end = end_survey(sinks, stats, "complete", stage)
     rows = read_detections_csv(tmp_path / "detections.csv")
-    assert len(rows) == 4 * len(frames)  # nothing is dropped from the detections
-    verdict = {round(r["x1"]): r["flags"] for r in rows}
-    assert [verdict[round(b[0])] for b in boxes] == [
-        "", "not_fruit|implausible_size", "not_fruit|flat", "not_fruit|out_of_working_distance"]
-    (only,) = read_fruits_csv(tmp_path / "fruits.csv")
+    assert len(rows) == len(boxes) * len(frames)  # nothing is dropped from the detections
+    verdict = {(round(r["x1"]), round(r["y1"])): r["flags"] for r in rows}
+    assert [verdict[round(b[0]), round(b[1])] for b in boxes] == [
+        "", "not_fruit|implausible_size", "not_fruit|flat", "not_fruit|out_of_working_distance",
+        "no_depth|depth_unchecked"]
+    (only,) = read_fruits_csv(tmp_path / "fruits.csv")  # the blob without depth is no fruit of the table
     assert only.sized and only.width_mm == pytest.approx(70.0, abs=8.0)
     assert end.fruits is not None and end.fruits.not_fruit == 3 and stats.tracks_not_fruit == 3
+    assert end.fruits.unverified == 1 and end.stats["tracks_unverified"] == 1
     assert stats.fruits == 1 and stats.not_fruit == 3 * len(frames)
     assert stats.sized == len(frames) and max(stats.widths_mm) < 120.0  # the summary sizes only the fruit
     assert end.stats["not_fruit"] == 3 * len(frames) and end.stats["tracks_not_fruit"] == 3

@@ -146,7 +146,7 @@ def test_errors_are_one_line_and_say_what_to_do(tmp_path):
     with pytest.raises(SourceError, match="run folder not found"):
         read_runs([tmp_path / "missing"])
     (tmp_path / "untracked").mkdir()
-    with pytest.raises(SourceError, match="no fruits.csv: survey it with a profile that has a tracker"):
+    with pytest.raises(SourceError, match="neither fruits.csv nor detections.csv: give a run folder"):
         read_runs([tmp_path / "untracked"])
     with pytest.raises(SourceError, match="no fruit"):
         read_runs([write_run(tmp_path / "empty", [])])
@@ -164,7 +164,7 @@ def test_csv_json_and_png_are_written(tmp_path):
     a = write_run(tmp_path / "a", [{"width": w, "ci": 3.0} for w in WIDTHS] + [{"sized": False}])
     b = write_run(tmp_path / "b", [{"width": 65.0, "class_name": "pepper"}])
     report = build_report(read_runs([a, b]), choose_scheme(read_runs([a]), None, None, None), 2.0)
-    csv_path, json_path, png_path = write_outputs(report, tmp_path / "out" / "sizes.csv")
+    csv_path, json_path, png_path = write_outputs(report, tmp_path / "out" / "sizes.csv", also=("json", "png"))
     rows = read_csv(csv_path)
     assert len(rows) == 2 * (1 + 8)  # (all + 8 EU grades) per fruit class
     tomato = {r["size_class"]: r for r in rows if r["class_name"] == "tomato"}
@@ -176,8 +176,8 @@ def test_csv_json_and_png_are_written(tmp_path):
     image = cv2.imread(str(png_path))
     assert image is not None and image.shape == (450, 1200, 3)  # two panels of 600 x 450 px
     plot = tmp_path / "elsewhere.png"
-    assert write_outputs(report, tmp_path / "out" / "x.json", plot=plot)[2] == plot and plot.is_file()
-    with pytest.raises(ConfigError, match=r"\.csv or \.json"):
+    assert write_outputs(report, tmp_path / "out" / "x.json", plot=plot, also=("csv",))[2] == plot and plot.is_file()
+    with pytest.raises(ConfigError, match=r"\.csv, \.json, \.png or \.svg"):
         write_outputs(report, tmp_path / "out.txt")
 
 
@@ -233,7 +233,8 @@ def test_two_synth_row_surveys_export_the_true_class_counts(tmp_path, monkeypatc
     reference = tmp_path / "truth.csv"  # the sized fruit's true widths, as a caliper sample would give them
     reference.write_text("class_name,width_mm\n" + "".join(f"tomato,{w}\n" for w in true_widths))
     result = CliRunner().invoke(
-        app, ["export", *map(str, runs), "--out", str(tmp_path / "row.csv"), "--reference", str(reference)]
+        app, ["export", *map(str, runs), "--out", str(tmp_path / "row.csv"), "--also", "json,png", "--reference",
+              str(reference)]
     )
     assert result.exit_code == 0, result.output
     data = json.loads((tmp_path / "row.json").read_text())
@@ -280,7 +281,7 @@ def test_a_reference_sample_is_counted_per_class_beside_the_survey(tmp_path):
     report = build_report(loaded, bands_scheme([55, 65], "width"), 2.0, reference, str(truth))
     assert [row_of(report, name).reference_count for name in ("<55", "55-65", ">=65")] == [1, 1, 1]
     assert row_of(report, ALL).reference_count == 3
-    paths = write_outputs(report, tmp_path / "out.csv")
+    paths = write_outputs(report, tmp_path / "out.csv", also=("json",))
     assert [r["reference_count"] for r in read_csv(paths[0])] == ["3", "1", "1", "1"]
     assert json.loads(paths[1].read_text())["inputs"]["reference"] == str(truth)
 

@@ -16,7 +16,7 @@ from fieldsize.errors import ConfigError, SourceError
 from fieldsize.sources import FolderSource, LiveSource, RecordingSource, find_source, open_source, resolve_source
 
 BUILTIN_EXPECTED = (
-    "a folder of frames with camera.yaml, 'live' for a connected RealSense camera, "
+    "a folder of frames with camera.yaml or a PNG/JPEG image, 'live' for a connected RealSense camera, "
     "or a RealSense recording (.db3 or .bag)"
 )
 
@@ -178,7 +178,7 @@ def test_a_third_party_source_appears_in_what_is_accepted(fake_sources):
     with pytest.raises(SourceError) as info:
         open_source(str(fake_sources / "row1.mp4"))
     message = str(info.value)
-    expected = ("a folder of frames with camera.yaml, 'live' for a connected RealSense camera, "
+    expected = ("a folder of frames with camera.yaml or a PNG/JPEG image, 'live' for a connected RealSense camera, "
                 "a RealSense recording (.db3 or .bag), or a thermal camera file (.thermal); broken source plugins: ")
     assert message.startswith(f"input not found: {fake_sources / 'row1.mp4'} (expected {expected}")
     assert "anything, some days" not in message  # its accepts() failed: it is listed as broken instead

@@ -148,7 +148,7 @@ def load_methods(
     """(detector of `profile_name`, samplers, sizers, (sampler, sizer) pairs, skipped plugins and why);
     the pairs default to every runnable sampler x sizer."""
     prof, _ = profiles.load(profile_name)
-    detector = registry.load("detectors", prof.detector.name, prof.detector.options, "detector.options")
+    detector = profiles.build_detector(prof)
     samplers, skipped = default_plugins("samplers")
     sizers, skipped_sizers = default_plugins("sizers")
     skipped.update(skipped_sizers)

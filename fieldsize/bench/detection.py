@@ -122,7 +122,7 @@ def score_profiles(
     scores = []
     for name in profile_names:
         prof, _ = profiles.load(name)
-        detector = registry.load("detectors", prof.detector.name, prof.detector.options, "detector.options")
+        detector = profiles.build_detector(prof)
         score = DetectionScore(prof.name, prof.detector.name)
         for frame, labelled in zip(frames, expected):
             start = time.perf_counter()

@@ -60,7 +60,8 @@ def check_export(seeds: list[int], frames: int, profile_name: str, work: Path, o
     scheme = choose_scheme(loaded, None, None, None)
     classes = sorted({f.class_name for r in loaded for f in r.fruits})
     report = build_report(loaded, scheme, 2.0, read_reference(reference, classes), reference.name)
-    return ExportCheck(report, write_outputs(report, out), len(reference_rows), counted)
+    outputs = write_outputs(report, out, also=("csv", "json", "png"), overwrite=True)  # a benchmark reruns
+    return ExportCheck(report, outputs, len(reference_rows), counted)
 
 
 def markdown(check: ExportCheck, seeds: list[int], frames: int, profile_name: str, command: str) -> str:

@@ -13,6 +13,10 @@ Judging (documented choices):
   up to 2.5x warn, else fail.
 - sub-pixel RMS: <= 0.1 px pass (Intel's "good"), <= 0.2 px warn, else fail.
 - fill rate: >= 90% pass, >= 70% warn, else fail. Tilt is information (Z accuracy wants it near 0).
+- one distance per input: frames whose measured target distances span more than
+  max(4 x the theoretical RMS, 3% of the median distance) (a recording through several distances, e.g. the
+  default `synth wall`) are refused with a SourceError rather than averaged; record one input per distance
+  (`synth wall --distance-mm D`) or use `calibrate distance` for several.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from fieldsize.calibrate.plane import (
     MIN_PLANE_POINTS,
     Roi,
     fit_least_squares,
+    check_known_distance,
     fit_robust,
     roi_points,
 )
@@ -36,6 +41,8 @@ from fieldsize.errors import SourceError
 from fieldsize.types import Frame
 
 D435_SUBPIXEL_PX = 0.08
+DISTANCE_SPREAD_SIGMAS = 4.0  # the per-frame distances may span this many theoretical RMS ...
+DISTANCE_SPREAD_FRACTION = 0.03  # ... or this share of the median distance, whichever is larger
 
 
 def depth_focal_px(frame: Frame) -> float:
@@ -74,6 +81,8 @@ def check_depth_quality(frames: Iterable[Frame], distance_mm: float | None, inpu
                         roi: Roi = CENTRE_ROI, baseline_mm: float = D435_BASELINE_MM,
                         max_frames: int | None = None) -> CheckReport:
     """Average the per-frame metrics of a flat-target recording and judge them (module docstring)."""
+    if distance_mm is not None:
+        check_known_distance(distance_mm)
     per_frame: list[dict[str, float]] = []
     focal = unit = math.nan
     for frame in frames:
@@ -94,6 +103,7 @@ def check_depth_quality(frames: Iterable[Frame], distance_mm: float | None, inpu
         values = values[np.isfinite(values)]
         return float(values.std(ddof=1)) if values.size > 1 else 0.0
 
+    _check_one_distance(per_frame, focal, baseline_mm, unit, input_name)
     report = CheckReport("depth-quality", input_name)
     fill = mean("fill_rate")
     report.add("fill_rate", fill, "%", judge(100.0 - fill, 10.0, 30.0), ">= 90% pass, >= 70% warn")
@@ -120,3 +130,21 @@ def check_depth_quality(frames: Iterable[Frame], distance_mm: float | None, inpu
     report.details.update(frames=len(per_frame), roi=list(roi), baseline_mm=baseline_mm, depth_fx_px=focal,
                           per_frame=per_frame)
     return report
+
+
+def _check_one_distance(per_frame: list[dict[str, float]], focal: float, baseline_mm: float, unit: float,
+                        input_name: str) -> None:
+    """Refuse frames that saw the target at several distances: their average would be no distance at all."""
+    distances = np.array([m["distance_mm"] for m in per_frame])
+    distances = distances[np.isfinite(distances)]
+    if distances.size < 2:
+        return
+    low, high, median = float(distances.min()), float(distances.max()), float(np.median(distances))
+    limit = max(DISTANCE_SPREAD_SIGMAS * theoretical_rms_mm(median, focal, baseline_mm, unit),
+                DISTANCE_SPREAD_FRACTION * median)
+    if high - low > limit:
+        raise SourceError(
+            f"{input_name or 'input'}: the target distance varies over the frames ({low:.0f}-{high:.0f} mm, more "
+            f"than the {limit:.0f} mm the depth noise allows): depth-quality needs one distance per input; record "
+            "one per distance (e.g. `fieldsize synth wall --distance-mm 1000`), pick frames with --max-frames, or "
+            "use `calibrate distance` for several distances")

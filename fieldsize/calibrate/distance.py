@@ -25,6 +25,7 @@ from fieldsize.calibrate.plane import (
     CENTRE_ROI,
     MIN_PLANE_POINTS,
     Roi,
+    check_known_distance,
     fit_robust,
     roi_points,
 )
@@ -42,13 +43,16 @@ class DistanceSample:
 
 
 def parse_input(spec: str) -> tuple[str, float | None]:
-    """'FILE.db3:1000' -> ('FILE.db3', 1000.0); 'FILE.db3' -> ('FILE.db3', None)."""
+    """'FILE.db3:1000' -> ('FILE.db3', 1000.0); 'FILE.db3' -> ('FILE.db3', None); an implausible distance
+    ('FILE.db3:-500', ':0') is a ConfigError."""
     path, sep, tail = spec.rpartition(":")
     if sep and path:
         try:
-            return path, float(tail)
+            known = float(tail)
         except ValueError:
             pass
+        else:
+            return path, check_known_distance(known, f"{spec}")
     return spec, None
 
 

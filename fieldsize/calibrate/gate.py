@@ -7,6 +7,7 @@ the survey goes on and reports one line per problem; with `refuse` it stops with
 from __future__ import annotations
 
 import hashlib
+import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
@@ -60,14 +61,18 @@ class GateResult:
 
 def check_gate(gate: CalibrationGate, profile_dir: Path, now: datetime | None = None) -> GateResult:
     """Load and judge the calibration; raises CalibrationError on a problem when the gate refuses."""
-    path = Path(gate.file).expanduser()
-    if not path.is_absolute():
-        path = profile_dir / path
+    path = Path(os.path.expanduser(os.path.expandvars(gate.file)))  # ~ and $VARS expanded
+    relative = not path.is_absolute()
+    if relative:
+        path = profile_dir.resolve() / path  # the profile's real folder, as for its other paths
     problems: list[str] = []
     calibration: Calibration | None = None
     sha256: str | None = None
     if not path.is_file():
-        problems.append(f"calibration file not found: {path}")
+        written = "" if str(path) == gate.file else f" (written {gate.file}" + (
+            f", relative to the profile's folder {profile_dir.resolve()})" if relative else ")"
+        )
+        problems.append(f"calibration file not found: {path}{written}")
     else:
         try:
             calibration = load_calibration(path)

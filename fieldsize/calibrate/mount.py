@@ -44,6 +44,26 @@ def mount_from_ground(ground: Plane) -> MountTransform:
     )
 
 
+LEVEL_DEG = 0.5  # within this, the report calls the camera level
+
+
+def pitch_note(pitch_deg: float) -> str:
+    """What a pitch means, in words: < 0 looks down (optical axis below the horizon), > 0 up."""
+    if abs(pitch_deg) < LEVEL_DEG:
+        return "looks level (optical axis on the horizon; < 0 would be down)"
+    if pitch_deg < 0:
+        return f"looks down: optical axis {-pitch_deg:.1f} deg below the horizon (< 0 is down)"
+    return f"looks up: optical axis {pitch_deg:.1f} deg above the horizon (> 0 is up)"
+
+
+def roll_note(roll_deg: float) -> str:
+    """What a roll means, in words: > 0 lowers the camera's right side (its x axis dips below the horizon)."""
+    if abs(roll_deg) < LEVEL_DEG:
+        return "level (camera x axis on the horizon; > 0 would lower the right side)"
+    side, other = ("right", "below") if roll_deg > 0 else ("left", "above")
+    return f"{side} side down: camera x axis {abs(roll_deg):.1f} deg {other} the horizon (> 0 lowers the right side)"
+
+
 def _threshold_mm(points: np.ndarray) -> float:
     """Inlier band: 3x the D435's noise at the median distance, at least 10 mm."""
     z = float(np.median(points[:, 2]))
@@ -82,8 +102,8 @@ def check_mount(frames: Iterable[Frame], input_name: str = "", roi: Roi = LOWER_
         return report, None
     mount = mount_from_ground(ground)
     report.add("height_mm", mount.height_mm, "mm", note=f"sd {np.std(offsets):.3g} over {len(offsets)} frames")
-    report.add("pitch_deg", mount.pitch_deg, "deg", note="optical axis above the horizon")
-    report.add("roll_deg", mount.roll_deg, "deg", note="camera x axis below the horizon")
+    report.add("pitch_deg", mount.pitch_deg, "deg", note=pitch_note(mount.pitch_deg))
+    report.add("roll_deg", mount.roll_deg, "deg", note=roll_note(mount.roll_deg))
     report.details.update(frames=len(offsets), roi=list(roi), mount=mount.model_dump(),
                           depth_correction=correction.model_dump() if correction else None)
     return report, mount

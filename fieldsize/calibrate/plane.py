@@ -12,13 +12,24 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fieldsize.errors import SourceError
+from fieldsize.errors import ConfigError, SourceError
 from fieldsize.geometry import deproject
 from fieldsize.types import Frame
 
 Roi = tuple[float, float, float, float]  # x0, y0, x1, y1 as fractions of the image width and height
 CENTRE_ROI: Roi = (0.3, 0.3, 0.7, 0.7)  # the middle 40% of each axis
 MIN_PLANE_POINTS = 50
+# A known target distance a depth camera can see (a D4xx: about 0.1 to 10 m, with margin); anything else
+# is a typing error (a sign, metres for millimetres) and is refused rather than judged against.
+KNOWN_DISTANCE_RANGE_MM = (100.0, 20000.0)
+
+
+def check_known_distance(value_mm: float, what: str = "--distance-mm") -> float:
+    """`value_mm` when it is a plausible target distance (KNOWN_DISTANCE_RANGE_MM), else a one-line ConfigError."""
+    low, high = KNOWN_DISTANCE_RANGE_MM
+    if not (math.isfinite(value_mm) and low <= value_mm <= high):
+        raise ConfigError(f"{what}: the target distance must be {low:g}-{high:g} mm, got {value_mm:g}")
+    return float(value_mm)
 
 
 @dataclass(frozen=True)

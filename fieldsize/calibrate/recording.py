@@ -33,10 +33,12 @@ def report_markdown(report: CheckReport) -> str:
 
 
 def _replayable_inputs(inputs: list[str]) -> list[str]:
-    """Inputs whose source can play them again (a recording, a folder; not a live camera). Loose images,
-    which no source accepts, are left out too."""
+    """Inputs whose source can play them again (a recording, a folder; not a live camera). Loose images
+    (board photos; the folder source would open one only with a camera.yaml beside it) are left out too."""
     out = []
     for spec in inputs:
+        if Path(spec).expanduser().is_file() and Path(spec).suffix.lower() in (".png", ".jpg", ".jpeg"):
+            continue
         source = find_source(spec)
         if source is not None and source.replayable:
             out.append(spec)

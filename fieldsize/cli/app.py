@@ -6,10 +6,35 @@ bodies, so that `fieldsize --help` and `--version` start fast (tests/test_cli_st
 
 from __future__ import annotations
 
+from typing import Any
+
 import typer
+from typer.core import TyperOption
 
 from fieldsize import __version__
 from fieldsize.cli import bench, calibrate, export, plugins, profiles, record, review, survey, synth
+
+
+def _flags_without_type() -> None:
+    """Typer's rich help prints a type (`<bool>`) beside every option, flags included, although a flag takes
+    no value: print none for flags (an explicit metavar still shows)."""
+    typed = TyperOption.display_type_rich
+    if getattr(typed, "fieldsize_flags_without_type", False):
+        return
+
+    def display_type_rich(self: TyperOption, ctx: Any) -> str | None:
+        if self.is_flag and self.metavar is None:
+            return None
+        return typed(self, ctx)
+
+    display_type_rich.fieldsize_flags_without_type = True  # type: ignore[attr-defined]
+    TyperOption.display_type_rich = display_type_rich  # type: ignore[method-assign]
+
+
+_flags_without_type()
+
+# `-h` as well as `--help`, on every command: subcommands' contexts inherit the root's help option names.
+CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"]}
 
 app = typer.Typer(
     name="fieldsize",
@@ -17,6 +42,7 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
+    context_settings=CONTEXT_SETTINGS,
 )
 app.command("survey")(survey.survey_command)
 app.command("synth")(synth.synth_command)

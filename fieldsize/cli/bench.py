@@ -1,4 +1,4 @@
-"""`fieldsize bench speed|accuracy`: the benchmarks whose output is saved in docs/benchmarks/."""
+"""`fieldsize bench speed|accuracy|counting|export|detection`: the benchmarks whose reports docs/benchmarks/ keeps."""
 
 from __future__ import annotations
 
@@ -12,7 +12,11 @@ import typer
 from fieldsize.cli.edge import console, err_console, handle_errors
 from fieldsize.profile_files import DEFAULT_PROFILE
 
-app = typer.Typer(help="Benchmarks: speed and accuracy (results go to docs/benchmarks/).", no_args_is_help=True)
+app = typer.Typer(
+    help="Benchmarks: survey speed, location and size accuracy, fruit counting, export size classes and detection. "
+    "Each prints a Markdown report; --write also saves it (docs/benchmarks/ keeps them).",
+    no_args_is_help=True,
+)
 
 
 def _emit(report: str, write: Path | None) -> None:
@@ -31,7 +35,9 @@ def _command_line() -> str:
 @app.command("speed")
 @handle_errors
 def speed(
-    input: Annotated[str | None, typer.Argument(help="Recording to survey (default: a cached synthetic 300-frame row).")] = None,
+    input: Annotated[str | None, typer.Argument(
+        metavar="INPUT", help="Recording to survey (default: a cached synthetic 300-frame row).",
+    )] = None,
     profile: Annotated[str, typer.Option("--profile", "-p")] = DEFAULT_PROFILE,
     frames: Annotated[int, typer.Option("--frames", "-n", min=1)] = 300,
     write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
@@ -158,7 +164,9 @@ def export(
 @app.command("detection")
 @handle_errors
 def detection(
-    images: Annotated[Path, typer.Argument(help="A folder of photos (jpg, png, ...).", exists=True, file_okay=False)],
+    images: Annotated[Path, typer.Argument(
+        metavar="IMAGES", help="A folder of photos (jpg, png, ...).", exists=True, file_okay=False,
+    )],
     labels: Annotated[Path | None, typer.Option("--labels", help="Their labels: YOLO, COCO, VOC or CSV (default: the photos' folder).")] = None,
     profile: Annotated[list[str] | None, typer.Option("--profile", "-p", help="Profile whose detector is scored; repeatable.")] = None,
     classes: Annotated[list[str] | None, typer.Option("--class", help="Score only labels of this class; repeatable.")] = None,

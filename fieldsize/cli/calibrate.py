@@ -11,7 +11,7 @@ from rich.table import Table
 
 from fieldsize.calibrate.stereo import D435_BASELINE_MM
 from fieldsize.cli.edge import console, handle_errors
-from fieldsize.errors import SourceError
+from fieldsize.errors import ConfigError, SourceError
 
 if TYPE_CHECKING:  # the checks import NumPy, OpenCV and Rerun: only a command that runs one loads them
     import numpy as np
@@ -63,7 +63,8 @@ def _read_image(path: Path) -> np.ndarray:
 
 def _colour_images(inputs: list[str]) -> tuple[list[tuple[str, np.ndarray]], CameraIntrinsics | None]:
     """Named RGB images from whatever an installed source opens (recordings, camera folders: these also
-    give the stored colour intrinsics), and from image files and folders of images, which no source takes."""
+    give the stored colour intrinsics), and from image files (board photos, read as they are even where the
+    folder source would open one) and folders of images, which no source takes."""
     from fieldsize.sources import find_source, open_source
 
     images: list[tuple[str, np.ndarray]] = []
@@ -71,7 +72,7 @@ def _colour_images(inputs: list[str]) -> tuple[list[tuple[str, np.ndarray]], Cam
     for spec in inputs:
         path = Path(spec).expanduser()
         is_image = path.is_file() and path.suffix.lower() in _IMAGE_SUFFIXES
-        if (is_image or path.is_dir()) and find_source(spec) is None:
+        if is_image or (path.is_dir() and find_source(spec) is None):
             images.extend(_plain_images(path))
             continue
         with open_source(spec) as source:
@@ -130,7 +131,7 @@ _MARKER_MM = typer.Option(30.0, "--marker-mm", help="ChArUco marker side (mm)")
 _DICTIONARY = typer.Option("DICT_5X5_100", "--dictionary", help="ChArUco ArUco dictionary")
 _REPORT = typer.Option(None, "--report", help="write the report as JSON here")
 _RRD = typer.Option(None, "--rrd", help="log the target frames and the report to this Rerun recording")
-_VIEW_INPUTS = typer.Argument(..., help="images, folders of images, or recordings showing the board")
+_VIEW_INPUTS = typer.Argument(..., metavar="INPUT", help="images, folders of images, or recordings showing the board")
 _EXPECTED = typer.Option(None, "--expected", help="camera.yaml to compare with (default: the recording's stored "
                                                  "intrinsics)")
 
@@ -162,7 +163,7 @@ def intrinsics_command(
 @app.command("registration")
 @handle_errors
 def registration_command(
-    input: str = typer.Argument(..., help="a recording, a camera folder or 'live' showing the board"),
+    input: str = typer.Argument(..., metavar="INPUT", help="a recording, a camera folder or 'live' showing the board"),
     max_frames: int = typer.Option(30, "--max-frames", min=1, help="use the first N frames that show the board"),
     plate_margin_mm: float = typer.Option(0.0, "--plate-margin-mm", help="plain border of the board's plate (mm)"),
     board: str = _BOARD, squares: str = _SQUARES, square_mm: float = _SQUARE_MM, marker_mm: float = _MARKER_MM,
@@ -228,17 +229,22 @@ def _camera(info: dict) -> dict:
 @handle_errors
 def depth_quality_command(
     input_spec: str = typer.Argument(..., metavar="INPUT", help="recording, folder or 'live'"),
-    distance_mm: float | None = typer.Option(None, "--distance-mm", help="true distance to the target"),
+    distance_mm: float | None = typer.Option(
+        None, "--distance-mm", help="true distance to the target (mm, 100-20000); the input holds that one distance"),
     roi: str = typer.Option("0.3,0.3,0.7,0.7", "--roi", help="x0,y0,x1,y1 as fractions of the image"),
     baseline_mm: float = typer.Option(D435_BASELINE_MM, "--baseline-mm", help="stereo baseline"),
     max_frames: int = _MAX_FRAMES, report_path: Path | None = _REPORT, rrd_path: Path | None = _RRD,
 ) -> None:
     """Fill rate, plane RMS, sub-pixel RMS, Z accuracy and tilt on a flat target (Intel's Depth Quality Tool)."""
     from fieldsize.calibrate.depth_quality import check_depth_quality
-    from fieldsize.calibrate.plane import parse_roi
+    from fieldsize.calibrate.plane import check_known_distance, parse_roi
     from fieldsize.sources import open_source
 
     region = parse_roi(roi)
+    if distance_mm is not None:
+        check_known_distance(distance_mm)
+    if not 1.0 <= baseline_mm <= 1000.0:
+        raise ConfigError(f"--baseline-mm: the stereo baseline must be 1-1000 mm, got {baseline_mm:g}")
     with open_source(input_spec) as source:
         report = check_depth_quality(source, distance_mm, input_spec, region, baseline_mm, max_frames)
     _finish(report, report_path, rrd_path, [input_spec])

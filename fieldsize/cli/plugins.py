@@ -15,7 +15,8 @@ app = typer.Typer(help="List installed plugins and show their options.", no_args
 @app.command("list")
 @handle_errors
 def list_plugins() -> None:
-    """Every installed detector, sampler and sizer; broken plugins are listed with their error."""
+    """Every installed plugin (detectors, samplers, sizers, trackers, sources) with its package and version;
+    a broken one is listed with its error, and names that clash are reported after the table."""
     from rich.table import Table
 
     from fieldsize import registry
@@ -34,8 +35,10 @@ def list_plugins() -> None:
 @app.command("show")
 @handle_errors
 def show_plugin(
-    name: Annotated[str, typer.Argument(help="Plugin name, e.g. kmeans-planar.")],
-    kind: Annotated[str | None, typer.Option("--kind", help="detectors, samplers or sizers (when names clash).")] = None,
+    name: Annotated[str, typer.Argument(metavar="NAME", help="Plugin name, e.g. kmeans-planar.")],
+    kind: Annotated[str | None, typer.Option(
+        "--kind", help="detectors, samplers, sizers, trackers or sources (when names clash).",
+    )] = None,
 ) -> None:
     """A plugin's description and options (from its Config model)."""
     from rich.table import Table

@@ -41,7 +41,7 @@ def list_profiles() -> None:
 @app.command("check")
 @handle_errors
 def check_profile(
-    profile: Annotated[str, typer.Argument(help="Profile name or YAML path.")],
+    profile: Annotated[str, typer.Argument(metavar="PROFILE", help="Profile name or YAML path.")],
 ) -> None:
     """Validate a profile and load every plugin it names with its options, without surveying."""
     from fieldsize import profile as profiles

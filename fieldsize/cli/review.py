@@ -15,7 +15,7 @@ NO_DISPLAY = "no display ($DISPLAY / $WAYLAND_DISPLAY unset): use --web to serve
 
 @handle_errors
 def review_command(
-    run: Annotated[Path, typer.Argument(help="The survey's --out folder (or its recording.rrd).")],
+    run: Annotated[Path, typer.Argument(metavar="RUN", help="The survey's --out folder (or its recording.rrd).")],
     web: Annotated[bool, typer.Option("--web", help="Serve the web viewer on 127.0.0.1 and print its address.")] = False,
     port: Annotated[
         int | None, typer.Option("--port", min=1, max=65535, help="--web: the web viewer's port [a free one].")] = None,

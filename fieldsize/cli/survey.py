@@ -51,10 +51,18 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
     table.add_row("sized", str(stats.sized))
     if stats.not_fruit:
         table.add_row("not fruit (depth check), not sized", str(stats.not_fruit))
+    if stats.references:
+        table.add_row("reference objects (not fruit), not counted", str(stats.references))
     if stats.fruits is not None:
         table.add_row("fruit counted / sized", f"{stats.fruits} / {stats.fruits_sized}")
     if stats.tracks_not_fruit:
         table.add_row("tracks left out: not fruit", str(stats.tracks_not_fruit))
+    if stats.tracks_unverified:
+        table.add_row("tracks left out: no depth to check them", str(stats.tracks_unverified))
+    if stats.registration is not None:
+        from fieldsize.registration_check import describe
+
+        table.add_row("depth-to-colour registration", describe(stats.registration))
     for label, values in (("height mm", stats.heights_mm), ("width mm", stats.widths_mm)):
         if values:
             a = np.asarray(values)
@@ -85,42 +93,41 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
 def survey_command(
     input: Annotated[
         str | None,
-        typer.Argument(help="A .db3/.bag recording, a folder of frames, or 'live'. Default: the built-in sample."),
+        typer.Argument(
+            metavar="INPUT",
+            help="A .db3/.bag recording, a folder of frames, an image file (camera.yaml beside it), or 'live'. "
+            "Default: the built-in sample.",
+        ),
     ] = None,
     profile: Annotated[str, typer.Option("--profile", "-p", help="Profile name or YAML path.")] = DEFAULT_PROFILE,
     out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder (default fieldsize-runs/survey-<time>).")] = None,
     max_frames: Annotated[int | None, typer.Option("--max-frames", min=1, help="Stop after this many frames.")] = None,
     no_rerun: Annotated[bool, typer.Option("--no-rerun", help="Do not write recording.rrd.")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or progress lines.")] = False,
+    overrides: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="PATH=VALUE",
+        help="Override one profile setting, e.g. detector.options.conf=0.3 (VALUE read as YAML; repeatable). "
+        "Checked as the profile is; recorded in manifest.json.",
+    )] = None,
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="Replace the run already in --out (its files are removed first).",
+    )] = False,
 ) -> None:
-    """Detect, locate and size every fruit, writing detections.csv, recording.rrd and manifest.json."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    """Detect, locate and size every fruit, writing detections.csv, recording.rrd and manifest.json.
 
+    A bar shows the progress on a terminal; otherwise (a log, a pipe) a plain line every 50 frames or 10%."""
+    from fieldsize.cli.progress import SurveyProgress, expected_frames
     from fieldsize.survey import survey
 
     input_spec = input if input is not None else _sample_input()
     out_dir = out or default_out_dir()
-    progress = Progress(
-        TextColumn("[bold]survey"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("{task.fields[fps]:.1f} frames/s  {task.fields[dets]} detections"),
-        TimeElapsedColumn(),
-        console=err_console,
-        disable=quiet,
-        transient=True,
-    )
-    task: Any = None
+    progress = SurveyProgress(err_console, quiet=quiet)
 
     def on_start(source: Any) -> None:
-        total = source.info.get("frame_count")
-        if max_frames is not None and total is not None:
-            total = min(total, max_frames)
-        nonlocal task
-        task = progress.add_task("survey", total=total, fps=0.0, dets=0)
+        progress.start(expected_frames(source.info, max_frames))
 
     def on_frame(result: FrameResult, stats: SurveyStats) -> None:
-        progress.update(task, advance=1, fps=stats.fps, dets=stats.detections)
+        progress.advance(stats.fps, stats.detections)
 
     with progress:
         stats, outputs = survey(
@@ -132,5 +139,7 @@ def survey_command(
             max_frames=max_frames,
             rerun=False if no_rerun else None,
             on_warning=lambda text: err_console.print(f"[yellow]warning:[/] {text}", emoji=False),
+            overrides=overrides or (),
+            overwrite=overwrite,
         )
     console.print(summary_table(stats, outputs))

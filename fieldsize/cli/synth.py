@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from fieldsize.cli.edge import console, err_console, handle_errors
-from fieldsize.errors import ConfigError
+from fieldsize.errors import ConfigError, SinkError
 
 
 def _size(text: str | None) -> tuple[int | None, int | None]:
@@ -32,7 +32,7 @@ def _triple_mm(text: str) -> tuple[float, float, float]:
 
 @handle_errors
 def synth_command(
-    scenario: Annotated[str, typer.Argument(help="lab, field, row, wall, board, ground or random.")],
+    scenario: Annotated[str, typer.Argument(metavar="SCENARIO", help="lab, field, row, wall, board, ground or random.")],
     out: Annotated[Path, typer.Option("--out", "-o", help="The .db3 recording to write (truth CSV and scene JSON beside it).")],
     frames: Annotated[int | None, typer.Option("--frames", "-n", min=1, help="Number of frames (default: the scenario's).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Random seed; the same seed gives the same recording.")] = 0,
@@ -49,8 +49,16 @@ def synth_command(
     pitch_deg: Annotated[float | None, typer.Option(help="Mount: pitch, < 0 looks down [-15].")] = None,
     roll_deg: Annotated[
         float | None, typer.Option(help="Mount: roll about the optical axis, > 0 lowers the right side [0].")] = None,
+    distance_mm: Annotated[float | None, typer.Option(
+        "--distance-mm", help="wall: only this distance (mm, 200-4000), facing the camera unless --tilt-deg "
+                              "[all seven, 400-2000].")] = None,
+    tilt_deg: Annotated[float | None, typer.Option(
+        "--tilt-deg", help="wall: only this tilt about the vertical (deg, within +-80) [0, 15 and 30].")] = None,
 ) -> None:
-    """Render a synthetic scene through a D435-like depth model into a real .db3 recording."""
+    """Render a synthetic scene through a D435-like depth model into a real .db3 recording.
+
+    `synth wall --distance-mm 1000` makes a one-distance recording for `calibrate depth-quality`.
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from fieldsize.synth import CameraFaults, MountPose, generate
@@ -58,6 +66,8 @@ def synth_command(
     faults = CameraFaults(1.0 + focal_error_pct / 100.0, 1.0 + depth_scale_error_pct / 100.0,
                           _triple_mm(registration_error_mm))
     width, height = _size(size)
+    if scenario != "wall" and (distance_mm, tilt_deg) != (None, None):
+        raise ConfigError(f"--distance-mm, --tilt-deg: only the 'wall' scenario takes them, not '{scenario}'")
     mount = None
     if (height_mm, pitch_deg, roll_deg) != (None, None, None):
         default = MountPose()
@@ -69,9 +79,13 @@ def synth_command(
         console=err_console, transient=True,
     ) as bar:
         task = bar.add_task("synth", total=frames)
-        result = generate(scenario, out, frames=frames, seed=seed, width=width, height=height, faults=faults,
-                          mount=mount,
-                          progress=lambda done, total: bar.update(task, completed=done, total=total))
+        try:
+            result = generate(scenario, out, frames=frames, seed=seed, width=width, height=height, faults=faults,
+                              mount=mount, distances_mm=None if distance_mm is None else (distance_mm,),
+                              tilts_deg=None if tilt_deg is None else (tilt_deg,),
+                              progress=lambda done, total: bar.update(task, completed=done, total=total))
+        except OSError as exc:  # a read-only or full folder, an output path that is a folder, ...
+            raise SinkError(f"cannot write {exc.filename or out}: {exc.strerror or exc}") from None
     console.print(f"wrote {result.frames} frames, {result.fruit} fruit: {result.recording}")
     console.print(f"ground truth: {result.truth}")
     console.print(f"scene: {result.scene}")

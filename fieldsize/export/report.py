@@ -62,10 +62,31 @@ class Report:
     per_run: dict[str, Table] = field(default_factory=dict)
     reference: str | None = None  # the reference sample's file
 
+    @property
+    def source(self) -> str:
+        """Where the fruit came from: fruits (fruits.csv), detections (detections.csv, one fruit per trusted
+        detection), or mixed (some runs each)."""
+        sources = {r.source for r in self.runs}
+        return sources.pop() if len(sources) == 1 else "mixed"
+
+    def notes(self) -> list[str]:
+        """One line per run whose fruit did not come from fruits.csv."""
+        return [n for n in (r.note() for r in self.runs) if n]
+
+    def warnings(self) -> list[str]:
+        """One line per run whose survey did not finish (interrupted, failed, or never ended)."""
+        return [f"{r.path} did not finish (manifest status: {r.status}): only what it measured is exported"
+                for r in self.runs if not r.finished]
+
     def to_dict(self) -> dict[str, Any]:
         return {
+            "source": self.source,
+            "notes": self.notes(),
+            "warnings": self.warnings(),
             "inputs": {
                 "runs": [str(r.path) for r in self.runs],
+                "sources": {r.name: r.source for r in self.runs},
+                "status": {r.name: r.status for r in self.runs},
                 "profiles": {r.name: r.profile.get("name") for r in self.runs},
                 "scheme": self.scheme.name, "axis": self.scheme.axis, "unit": self.scheme.unit,
                 "classes": [

@@ -26,10 +26,13 @@ class Source:
 
     `info` describes the input for the manifest (kind, path, device, serial, stream intrinsics...).
     `timings_ms` accumulates time spent per internal stage (e.g. 'decode', 'align') for the benchmark.
+    `has_depth` is False for an input of colour images alone (its frames carry all-zero depth): the survey
+    then needs a sampler that declares `needs_depth = False`.
     """
 
     kind = "source"
     Config: ClassVar[type[BaseModel]] = SourceOptions
+    has_depth: bool = True
 
     def __init__(self) -> None:
         self.info: dict[str, Any] = {"kind": self.kind}

@@ -8,6 +8,7 @@ package imports on machines without libusb.
 
 from __future__ import annotations
 
+import re
 import sqlite3
 import struct
 import time
@@ -263,6 +264,40 @@ def _check_recording_file(path: Path) -> int | None:
     return int(color_frames)
 
 
+_METADATA_TIMESTAMP = re.compile(rb"(?:^|;|\x00)timestamp=([-+0-9.eE]+);")
+
+
+def _recorded_span_s(path: Path) -> float | None:
+    """A .db3's own duration: its last frame's timestamp less its first, from the frames' metadata (colour,
+    else depth). None for a .bag or when the metadata says nothing; the SDK's playback duration is the
+    recorder's wall-clock time instead (for a synthetic recording, how long it took to write)."""
+    if path.suffix.lower() != ".db3":
+        return None
+    try:
+        with sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro&immutable=1", uri=True) as db:
+            for stream in ("Color", "Depth"):
+                ends = []
+                for order in ("ASC", "DESC"):
+                    row = db.execute(
+                        "SELECT data FROM messages JOIN topics ON messages.topic_id = topics.id "
+                        f"WHERE topics.name LIKE '/device_%/sensor_%/{stream}_%/image/metadata' "
+                        f"ORDER BY messages.timestamp {order} LIMIT 1"
+                    ).fetchone()
+                    found = _METADATA_TIMESTAMP.search(bytes(row[0])) if row else None
+                    if found:
+                        ends.append(float(found.group(1)))
+                if len(ends) == 2:
+                    return max(0.0, (ends[1] - ends[0]) / 1000.0)  # metadata timestamps are in ms
+    except (sqlite3.DatabaseError, ValueError):
+        return None
+    return None
+
+
+def _duration_s(path: Path, playback: Any) -> float:
+    span = _recorded_span_s(path)
+    return span if span is not None else playback.get_duration().total_seconds()
+
+
 def _playback_error(exc: RuntimeError, path: Path) -> SourceError:
     text = str(exc).split("Reason: ", 1)[-1].strip()
     if "malformed" in text:
@@ -405,7 +440,8 @@ class RecordingSource(Source):
         self.info.update(_device_info(rs, device))
         self.info.update(
             streams=_describe_streams(profiles),
-            duration_s=playback.get_duration().total_seconds(),
+            # The frames' own span; a .bag (or a .db3 without frame metadata) gives the SDK's figure.
+            duration_s=_duration_s(self.path, playback),
             recorded_color_frames=self._expected_frames,
             **model.to_info(),
         )

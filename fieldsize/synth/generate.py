@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -19,7 +19,7 @@ from fieldsize.synth.mount import MountPose
 from fieldsize.synth.objects import Backdrop
 from fieldsize.synth.raycast import bounding_spheres, render
 from fieldsize.synth.rig import Pose, Rays, Rig, d435_rig
-from fieldsize.synth.scenarios import FPS, SCENARIOS, Scene
+from fieldsize.synth.scenarios import FPS, SCENARIOS, Scene, wall_settings
 from fieldsize.synth.shading import shade, specular_map
 from fieldsize.synth.truth import TruthWriter, truth_rows
 
@@ -126,6 +126,8 @@ def generate(
     depth_model: dm.DepthModel | None = None,
     faults: CameraFaults | None = None,
     mount: MountPose | None = None,
+    distances_mm: Sequence[float] | None = None,
+    tilts_deg: Sequence[float] | None = None,
 ) -> GenerateResult:
     """Write `<out>.db3` (colour and depth streams), `<out>.truth.csv` and `<out>.scene.json`.
 
@@ -133,7 +135,8 @@ def generate(
     width and height the size is 640x480, or, for a scenario with `sizes` (random), one of them drawn from
     the seed.
     `faults` makes the camera wrong on purpose (see `CameraFaults`); `mount` places the camera above the
-    ground in the scenarios that take one (wall, ground).
+    ground in the scenarios that take one (wall, ground). `distances_mm` and `tilts_deg` (wall only) replace
+    the wall's default distances and tilts (`scenarios.wall_settings`).
     """
     spec = SCENARIOS.get(scenario)
     if spec is None:
@@ -147,12 +150,19 @@ def generate(
     if mount is not None and not spec.mountable:
         mountable = ", ".join(name for name, s in SCENARIOS.items() if s.mountable)
         raise ConfigError(f"mount: scenario '{scenario}' has no ground to mount over; use {mountable}")
+    targets = {k: v for k, v in (("distances_mm", distances_mm), ("tilts_deg", tilts_deg)) if v is not None}
+    if targets and scenario != "wall":
+        raise ConfigError(f"{', '.join(targets)}: only the 'wall' scenario takes a target distance or tilt")
+    if targets:
+        wall_settings(distances_mm, tilts_deg)  # checked before any file is written
     model = depth_model or dm.DepthModel()
     faults = faults or CameraFaults()
     recording, truth_path, scene_path = output_paths(out)
     rig = d435_rig(width, height)
     written = faults.written_rig(rig)
     build = partial(spec.build, mount=mount) if spec.mountable else spec.build
+    if targets:
+        build = partial(build, **targets)
     if spec.seeded:
         build = partial(build, seed=seed)
     scene = build(np.random.default_rng([seed, 0]), count, rig)

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from fieldsize.errors import ConfigError
 from fieldsize.synth import plants
 from fieldsize.synth.mount import MOUNT_TO_SCENE, MountPose
 from fieldsize.synth.objects import Backdrop, Fruit, SceneObject, Stem
@@ -318,16 +319,47 @@ def _ground(rng: np.random.Generator, below_mm: float) -> Backdrop:
 
 WALL_DISTANCES_MM = (400.0, 600.0, 800.0, 1000.0, 1250.0, 1500.0, 2000.0)
 WALL_TILTS_DEG = (0.0, 15.0, 30.0)
+WALL_DISTANCE_RANGE_MM = (200.0, 4000.0)
+WALL_MAX_TILT_DEG = 80.0
 
 
-def build_wall(rng: np.random.Generator, frames: int, rig: Rig, mount: MountPose | None = None) -> Scene:
+def wall_settings(distances_mm: Sequence[float] | None = None,
+                  tilts_deg: Sequence[float] | None = None) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The wall's distances and tilts: the defaults (all seven distances, three tilts), or those given, checked.
+
+    Given distances alone, the target faces the camera (tilt 0); given tilts alone, it stands at every
+    default distance. A ConfigError (one line) for a distance outside WALL_DISTANCE_RANGE_MM or a tilt
+    not within +-WALL_MAX_TILT_DEG."""
+    if distances_mm is not None and tilts_deg is None:
+        tilts_deg = (0.0,)
+    distances = tuple(float(d) for d in (WALL_DISTANCES_MM if distances_mm is None else distances_mm))
+    tilts = tuple(float(t) for t in (WALL_TILTS_DEG if tilts_deg is None else tilts_deg))
+    low, high = WALL_DISTANCE_RANGE_MM
+    for d in distances:
+        if not low <= d <= high:
+            raise ConfigError(f"wall distance: {d:g} mm is outside {low:g}-{high:g} mm (the synthetic target "
+                              "fills the central view only in that range)")
+    for t in tilts:
+        if not abs(t) <= WALL_MAX_TILT_DEG:
+            raise ConfigError(f"wall tilt: {t:g} deg is outside -{WALL_MAX_TILT_DEG:g}..{WALL_MAX_TILT_DEG:g} deg "
+                              "(the target must face the camera)")
+    if not distances or not tilts:
+        raise ConfigError("wall: at least one distance and one tilt")
+    return distances, tilts
+
+
+def build_wall(rng: np.random.Generator, frames: int, rig: Rig, mount: MountPose | None = None,
+               distances_mm: Sequence[float] | None = None, tilts_deg: Sequence[float] | None = None) -> Scene:
     """A speckle target filling the view at each distance (on the optical axis) and tilt about the vertical.
 
     Poses run tilt by tilt, each through all distances; with fewer frames than poses the first ones are used,
     with more each pose is held for several frames (new noise each frame). With a mount the camera is also
     pitched and rolled and stands `height_mm` above flat ground (seen below the wall where it is near enough);
-    the plane's tilt_deg is then the angle between its normal and the optical axis.
+    the plane's tilt_deg is then the angle between its normal and the optical axis. `distances_mm` and
+    `tilts_deg` replace the default poses (see `wall_settings`): one distance and one tilt make a recording
+    for `calibrate depth-quality`, or one input of `calibrate distance`.
     """
+    distances, tilts = wall_settings(distances_mm, tilts_deg)
     target = Backdrop(np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
                       speckle_target(rng, (2400.0, 2400.0)))
     objects: list[SceneObject] = [target]
@@ -335,7 +367,7 @@ def build_wall(rng: np.random.Generator, frames: int, rig: Rig, mount: MountPose
     if mount is not None:
         objects.append(_ground(rng, mount.height_mm))
         level = mount.scene_rotation()
-    settings = [(d, t) for t in WALL_TILTS_DEG for d in WALL_DISTANCES_MM]
+    settings = [(d, t) for t in tilts for d in distances]
     poses, info = [], []
     for i in range(frames):
         k = i if frames <= len(settings) else i * len(settings) // frames
@@ -349,7 +381,8 @@ def build_wall(rng: np.random.Generator, frames: int, rig: Rig, mount: MountPose
         seen_tilt = tilt if mount is None else float(np.degrees(np.arccos(normal[2])))
         info.append({"plane": {"normal": normal.tolist(), "distance_mm": plane_distance,
                                "z_on_axis_mm": plane_distance / normal[2], "tilt_deg": seen_tilt}})
-    return Scene(objects, poses, _light(0.0, -0.3, -1.0, 0.4, 0.6), exposure=1.0, frame_info=info, mount=mount)
+    return Scene(objects, poses, _light(0.0, -0.3, -1.0, 0.4, 0.6), exposure=1.0, frame_info=info, mount=mount,
+                 info={"distances_mm": list(distances), "tilts_deg": list(tilts)})
 
 
 def build_ground(rng: np.random.Generator, frames: int, rig: Rig, mount: MountPose | None = None) -> Scene:

@@ -55,7 +55,8 @@ class OnnxDetectorConfig(PluginConfig):
     """Options every ONNX detector has."""
 
     model: Path = Field(
-        description="The .onnx model file; a relative path is taken from the current directory, ~ is expanded."
+        description="The .onnx model file; in a profile a relative path is taken from the profile's folder, ~ and "
+        "$VARIABLES are expanded."
     )
     providers: Literal["auto", "cpu", "cuda"] = Field(
         "auto",

@@ -43,7 +43,8 @@ class LabelsDetector:
     class Config(PluginConfig):
         path: Path = Field(
             description="A folder of label files (YOLO .txt or VOC .xml, one per image; a COCO .json or a .csv "
-            "alone in it) or one file; a relative path is taken from the current folder, ~ is expanded."
+            "alone in it) or one file; in a profile a relative path is taken from the profile's folder, ~ and "
+            "$VARIABLES are expanded."
         )
         format: Literal["auto", "yolo", "coco", "voc", "csv"] = Field(
             "auto", description="The labels' format; auto tells it from the files' suffixes."

@@ -5,15 +5,15 @@
 # raise YOLOX's recall from 0.03 to 0.69 at precision 0.93. Tiles cost time (12x the untiled pass there,
 # 0.63 s a frame on a busy 2-core CPU); set `tiles: off` for 640x480 frames.
 # The repository ships no model: set `model` (and `class_names_file`) to your own files. A relative path is
-# taken from the folder you run fieldsize in, ~ is expanded. The paths below are the shared YOLOX-Nano of
-# the development setup (../shared/data, see its PROVENANCE.md), seen from the repository root.
+# taken from this file's folder; ~ and $VARIABLES are expanded. The paths below are the shared YOLOX-Nano of
+# the development setup (shared/data beside the repository, see its PROVENANCE.md), seen from this folder.
 name: apple-orchard
 description: Red apples on the tree with an RGB-D camera at 1-2 m; YOLOX (COCO) boxes with tiles, the depth check, spheroid-cap centre and surface-corrected size.
 detector:
   name: onnx-yolox
   options:
-    model: ../shared/data/models/yolox_nano/yolox_nano.onnx        # edit: your YOLOX .onnx file
-    class_names_file: ../shared/data/models/yolox_nano/coco_classes.txt  # edit: its class names, one per line
+    model: ../../../../shared/data/models/yolox_nano/yolox_nano.onnx        # edit: your YOLOX .onnx file
+    class_names_file: ../../../../shared/data/models/yolox_nano/coco_classes.txt  # edit: its class names, one per line
     classes: [apple]
     confidence_threshold: 0.25
     iou_threshold: 0.45

@@ -28,6 +28,8 @@ from fieldsize_builtin._common import box_center_pixel
 class KnownSize:
     """Depth from the box's pixel size and an expected fruit diameter; ignores the depth image."""
 
+    needs_depth = False  # RGB-only input is enough
+
     class Config(PluginConfig):
         expected_size_mm: float = Field(
             70.0,

@@ -101,10 +101,13 @@ class Affine:
 class MonocularOnnx:
     """Metric depth at the box centre from a relative-depth ONNX network and a calibration."""
 
+    needs_depth = False  # RGB-only input is enough, unless only the per-frame fit gives depth (set per instance)
+
     class Config(PluginConfig):
         model: Path = Field(
             description="The relative-depth .onnx model: input [1, 3, H, W] RGB, output [1, H, W] or "
-            "[1, 1, H, W]; a relative path is taken from the current directory, ~ is expanded."
+            "[1, 1, H, W]; in a profile a relative path is taken from the profile's folder, ~ and $VARIABLES "
+            "are expanded."
         )
         providers: Literal["auto", "cpu", "cuda"] = Field(
             "auto", description="onnxruntime execution provider: auto = CUDA when onnxruntime-gpu offers it, else CPU."
@@ -204,6 +207,7 @@ class MonocularOnnx:
             self.calibration = Affine(True, -1.0 / per_mm, config.Vmax / per_mm)
         elif config.scale is not None:
             self.calibration = Affine(self._inverse, config.scale, config.shift)
+        self.needs_depth = self.calibration is None  # fit: per_frame without a fixed calibration to fall back on
         self._cached: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None  # index, colour, depth, map
 
     def _fitted(self, frame: Frame, relative: np.ndarray) -> Affine | None:

@@ -104,9 +104,11 @@ class Iou3dTracker:
         self._active: list[_State] = []
         self._ended: list[Track] = []
         self._next_id = 0
+        self._frames = 0  # frames seen: a single frame (a photo) confirms every track it started
 
     def update(self, result: FrameResult) -> np.ndarray:
         frame = result.frame.index
+        self._frames += 1
         det = result.detections
         seen = sightings(result)
         ids = np.full(len(det), -1, dtype=np.int64)
@@ -196,7 +198,10 @@ class Iou3dTracker:
             state.radius_mm = radius if not np.isfinite(state.radius_mm) else 0.8 * state.radius_mm + 0.2 * radius
 
     def tracks(self) -> list[Track]:
-        confirmed = [s.track for s in self._active if s.hits >= self.config.min_hits]
+        return self._confirmed(self.config.min_hits)
+
+    def _confirmed(self, min_hits: int) -> list[Track]:
+        confirmed = [s.track for s in self._active if s.hits >= min_hits]
         return sorted(self._ended + confirmed, key=lambda t: t.track_id)
 
     def join(self, tracks: list[Track], path: CameraPath) -> list[Track]:
@@ -208,6 +213,7 @@ class Iou3dTracker:
         return merge_fragments(tracks, rule, path)
 
     def finish(self) -> list[Track]:
-        found = self.tracks()
+        # a single frame (a photo) could never confirm a track: there every detection started one is a fruit
+        found = self._confirmed(1 if self._frames == 1 else self.config.min_hits)
         self._ended, self._active = found, []
         return found
