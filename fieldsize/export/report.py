@@ -149,6 +149,10 @@ def build_report(
     """The report of `runs`; a `reference` sample is counted per class beside the total (not per run)."""
     fruits = [f for run in runs for f in run.fruits]
     if scheme.axis == "mass" and not any(math.isfinite(f.mass_g) for f in fruits):
+        sized = sum(math.isfinite(f.height_mm) and math.isfinite(f.width_mm) for f in fruits)
+        if not sized:
+            raise ConfigError(f"the runs have no mass_g: none of their {len(fruits)} fruit is sized, so none can "
+                              "be weighed (grading by mass needs sized fruit)")
         raise ConfigError("the runs have no mass_g: grading by mass needs a profile with a mass model")
     per_run = {run.name: tabulate(run.fruits, scheme, error) for run in runs}
     return Report(scheme, error, runs, tabulate(fruits, scheme, error, reference), per_run, reference_name)
