@@ -7,8 +7,7 @@ its end, the tracks become the fruit table in three steps that share one camera 
 2. the tracker joins the fragments of one fruit's track in that path's row frame (`Tracker.join`);
 3. each joined track is fused into one fruit, positioned in the same row frame (fieldsize.fusion);
    a track whose sightings the depth check found not to be fruit is left out, and counted apart; so is
-   one that never had depth in any sighting where the depth check is on (it could not be told from
-   background, nor located).
+   one it could never judge that was never measured as a whole fruit either (fusion.unverifiable).
 
 A run of a single frame (a photo) sizes each of its fruit from its one sighting (fusion's `min_sightings`
 is 1 there; the iou-3d tracker confirms every track of a single frame); a static scene (no camera motion)

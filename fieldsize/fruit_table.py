@@ -36,7 +36,7 @@ class FruitTable:
     final: bool
     world: bool = False
     not_fruit: int = 0  # tracks left out: the depth check found their sightings not to be fruit
-    unverified: int = 0  # tracks left out: no sighting had depth for the depth check to judge
+    unverified: int = 0  # tracks left out: never judged by the depth check, never measured (fusion.unverifiable)
 
     def __len__(self) -> int:
         return len(self.fruits)

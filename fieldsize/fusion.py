@@ -38,11 +38,17 @@ NOT_FOR_SIZE = (
 
 
 def unverifiable(track: Track) -> bool:
-    """True for a track the depth check could never judge and that never had depth: no sighting had a
-    valid depth to locate it or to tell it from fruit-coloured background (a blob in the stereo shadow of a
-    nearer fruit). Counting it would be a guess; it is counted apart."""
-    both = int(Flag.NO_DEPTH | Flag.DEPTH_UNCHECKED)
-    return all((s.flags & both) == both for s in track.sightings)
+    """True for a track that the depth check could never judge and that was never measured: every sighting
+    is `depth_unchecked`, and none had the depth to be located and sized as a whole fruit (no depth, or
+    a shape the sampler rejected, a part cut by the image edge...). It is a colour blob and nothing more
+    (one in the stereo shadow of a nearer fruit, a patch of a plate seen through leaves); counting it would
+    be a guess, so it is counted apart. A fruit against the sky, unchecked but sized, is kept."""
+    unchecked = int(Flag.DEPTH_UNCHECKED)
+    return all(s.flags & unchecked and not _measured(s) for s in track.sightings)
+
+
+def _measured(s: Sighting) -> bool:
+    return not s.flags & int(NOT_FOR_SIZE) and math.isfinite(s.height_mm) and math.isfinite(s.width_mm)
 
 
 def is_fruit(track: Track) -> bool:

@@ -43,7 +43,7 @@ class SurveyStats:
     fruits: int | None = None  # fused tracks, when the survey tracks fruit
     fruits_sized: int | None = None
     tracks_not_fruit: int | None = None  # tracks left out of the fruit table: their sightings were not fruit
-    tracks_unverified: int | None = None  # tracks left out: never any depth for the depth check to judge
+    tracks_unverified: int | None = None  # tracks left out: never judged by the depth check nor measured
     fruit_tables: int | None = None  # fruit tables the fruit stage made (periodic and final)
     camera_paths: int | None = None  # camera paths it estimated for them
     fruit_table_ms: float | None = None  # time it spent on them, in all

@@ -39,7 +39,7 @@ BETTER_MARGIN = 1.15  # a variant fits better when its agreement as registered b
 TIE = 0.02  # scores within this fraction of the best count as fitting as well
 MAX_POINTS = 6000  # depth-edge pixels scored per level (strided), to keep the search cheap
 CHECK_FIRST = 3  # frames checked at the start ...
-CHECK_EVERY = 100  # ... and then every this many
+CHECK_EVERY = 300  # ... and then every this many (a calibration error stays; a scene may turn measurable)
 
 
 @dataclass(frozen=True)
@@ -115,10 +115,11 @@ def _grid(cx: int, cy: int, radius: int) -> np.ndarray:
     return np.stack(np.meshgrid(cx + r, cy + r), axis=-1).reshape(-1, 2)
 
 
-def _points(edges: np.ndarray, normal: np.ndarray, gap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Edge pixels (strided to MAX_POINTS), their weights, and their reach: 0 to `gap` px along the normal."""
+def _points(edges: np.ndarray, normal: np.ndarray, gap: float, most: int = MAX_POINTS,
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Edge pixels (strided to `most`), their weights, and their reach: 0 to `gap` px along the normal."""
     ys, xs = np.nonzero(edges > 0)
-    step = max(1, xs.size // MAX_POINTS)
+    step = max(1, xs.size // most)
     xs, ys = xs[::step], ys[::step]
     n = normal[ys, xs]
     n = n / np.maximum(np.hypot(n[:, 0], n[:, 1]), 1e-6)[:, None] * (np.hypot(n[:, 0], n[:, 1]) > 0.1)[:, None]
@@ -157,7 +158,8 @@ def estimate_shift(color: np.ndarray, depth_mm: np.ndarray, max_shift_px: int = 
             n_l = cv2.resize(normal, size, interpolation=cv2.INTER_AREA)
         else:
             c_l, e_l, n_l = c, edges.astype(np.float32), normal
-        pts, weights, reach = _points(e_l, n_l, GAP_PX / f)
+        # The coarse levels search many shifts to within a few pixels: fewer points are enough there.
+        pts, weights, reach = _points(e_l, n_l, GAP_PX / f, MAX_POINTS // f)
         if level == levels:
             shifts = _grid(0, 0, math.ceil(max_shift_px / f))
         else:

@@ -144,3 +144,15 @@ def make_detections(*xyxy: Sequence[float] | np.ndarray, class_name: str = "frui
     return Detections(
         np.array(xyxy, float), np.ones(n), np.zeros(n, np.int64), np.full(n, class_name, dtype=object), mask=mask
     )
+
+
+def assert_one_line_error(result, *fragments) -> None:
+    """A CLI result that failed with one `error: ...` line holding every fragment, and no traceback."""
+    assert result.exit_code != 0, result.output
+    text = result.output.strip()
+    assert "Traceback" not in text, text
+    lines = [line for line in text.splitlines() if line.strip()]
+    assert len(lines) == 1, text
+    assert lines[0].startswith("error: "), text
+    for fragment in fragments:
+        assert fragment in lines[0], text

@@ -7,6 +7,7 @@ import re
 import pytest
 from typer.testing import CliRunner
 
+from conftest import assert_one_line_error
 from fieldsize.cli.app import app
 from fieldsize.cli.progress import SurveyProgress, expected_frames
 
@@ -15,17 +16,6 @@ runner = CliRunner()
 
 def invoke(*args):
     return runner.invoke(app, [str(a) for a in args])
-
-
-def assert_one_line_error(result, *fragments):
-    assert result.exit_code != 0, result.output
-    text = result.output.strip()
-    assert "Traceback" not in text, text
-    lines = [line for line in text.splitlines() if line.strip()]
-    assert len(lines) == 1, text
-    assert lines[0].startswith("error: "), text
-    for fragment in fragments:
-        assert fragment in lines[0], text
 
 
 def survey(lab_recording, out, *extra):

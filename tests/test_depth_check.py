@@ -15,7 +15,7 @@ from fieldsize import registry
 from fieldsize.depth_check import DepthCheck
 from fieldsize.depth_check_options import DepthCheckOptions
 from fieldsize.fruit_stage import FruitStage
-from fieldsize.fusion import fuse, is_fruit
+from fieldsize.fusion import fuse, is_fruit, unverifiable
 from fieldsize.fusion_options import FusionOptions
 from fieldsize.pipeline import Measuring, SurveyStats, run
 from fieldsize.tracks import Sighting, Track
@@ -212,6 +212,12 @@ def test_a_track_of_rejected_sightings_is_not_a_fruit_a_fruit_rejected_now_and_t
     assert not is_fruit(Track(0, [sighting(k, rejected if k % 4 else 0) for k in range(12)]))
     assert is_fruit(Track(1, [sighting(k, rejected if k % 4 == 0 else 0) for k in range(12)]))
     assert is_fruit(Track(2, [sighting(k, unchecked) for k in range(5)]))  # no depth: not judged, kept
+    # never judged and never measured as a whole fruit: a colour blob, counted apart; unchecked but sized: kept
+    shadowed = int(Flag.DEPTH_UNCHECKED | Flag.NO_DEPTH)
+    assert unverifiable(Track(4, [sighting(k, shadowed, height=math.nan) for k in range(5)]))
+    assert unverifiable(Track(5, [sighting(k, unchecked | int(Flag.SHAPE_REJECTED)) for k in range(5)]))
+    assert not unverifiable(Track(2, [sighting(k, unchecked) for k in range(5)]))
+    assert not unverifiable(Track(6, [sighting(k, shadowed if k else 0) for k in range(5)]))
     # a fruit's views that the depth check rejected saw a patch of it: they vote with the partial views
     views = [sighting(k, rejected if k % 2 else 0, height=40.0 if k % 2 else 60.0) for k in range(12)]
     fruit = fuse(Track(3, views), FusionOptions())

@@ -58,7 +58,7 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
     if stats.tracks_not_fruit:
         table.add_row("tracks left out: not fruit", str(stats.tracks_not_fruit))
     if stats.tracks_unverified:
-        table.add_row("tracks left out: no depth to check them", str(stats.tracks_unverified))
+        table.add_row("tracks left out: never checked nor measured", str(stats.tracks_unverified))
     if stats.registration is not None:
         from fieldsize.registration_check import describe
 
