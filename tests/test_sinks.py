@@ -300,6 +300,9 @@ def test_ctrl_c_mid_run_leaves_valid_files(tmp_path: Path) -> None:
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_sinks import make_result
         from fieldsize.sinks import CsvSink, RerunSink
+        # A shell that starts a job in the background (`cmd &`) makes it ignore SIGINT, and Python then
+        # raises no KeyboardInterrupt: take Ctrl-C as a terminal would deliver it, whoever started us.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGINT)).start()
         try:
             with CsvSink({str(tmp_path / "d.csv")!r}) as csv_sink, RerunSink({str(tmp_path / "r.rrd")!r}) as rrd:
@@ -308,11 +311,7 @@ def test_ctrl_c_mid_run_leaves_valid_files(tmp_path: Path) -> None:
                     csv_sink.write(r)
                     rrd.write(r)
         except KeyboardInterrupt:
-            print(json.dumps([csv_sink.rows_written, rrd.frames_written]), flush=True)
-        # Both files are closed here, which is what this test is about. The interpreter's own shutdown
-        # right after a SIGINT hung once in five full runs (threading._delete, then a segfault, with
-        # rerun-sdk's native threads alive; issue 12's signal work): leave without it.
-        os._exit(0)
+            print(json.dumps([csv_sink.rows_written, rrd.frames_written]))
     """
     proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=120)
     assert proc.returncode == 0, proc.stderr.decode()[-4000:]
