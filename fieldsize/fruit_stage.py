@@ -78,8 +78,9 @@ class FruitStage:
         self.last_path = path
         joined = self.tracker.join(tracks, path)
         fruit = [t for t in joined if is_fruit(t)]
-        unchecked = [t for t in fruit if unverifiable(t)]
-        fruit = [t for t in fruit if not unverifiable(t)]
+        verified = [not unverifiable(t) for t in fruit]
+        unchecked = [t for t, ok in zip(fruit, verified) if not ok]
+        fruit = [t for t, ok in zip(fruit, verified) if ok]
         options = self.options
         if self.frames == 1 and options.min_sightings > 1:
             # a single frame (a photo) could size nothing: there each fruit is sized from its one sighting

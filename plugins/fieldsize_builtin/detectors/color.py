@@ -239,10 +239,11 @@ def split_touching(mask: np.ndarray, min_radius_px: float, neck_ratio: float, de
             # Where depth can tell, it has the last word: one fruit whose mask pinches (a pale band failing
             # the colour rule) or that a stalk in front cuts almost in two has one bulge.
             outside = np.count_nonzero(along == 0) / len(along)
-            bulges = None if depth_mm is None or not focal_px else _two_bulges(
-                depth_mm, line, centres[i], centres[j], smaller, focal_px)
+            pinched = outside == 0 and bool(along.min() < neck_ratio * smaller)
+            bulges = None
+            if depth_mm is not None and focal_px and (pinched or 0 < outside <= MAX_OUTSIDE_SHARE):
+                bulges = _two_bulges(depth_mm, line, centres[i], centres[j], smaller, focal_px)
             if outside == 0:
-                pinched = bool(along.min() < neck_ratio * smaller)
                 separable[i, j] = pinched and bulges is not False
             elif outside <= MAX_OUTSIDE_SHARE and bulges:
                 wide = (dist >= neck_ratio * smaller).astype(np.uint8)
