@@ -18,7 +18,9 @@ wall has the same depth inside its outline as just outside it. So a detection is
   is small enough to tell. A flat fruit-coloured board standing in front of the leaves steps back at its
   outline like a fruit, but does not bulge; the crescent of a fruit half hidden behind another still does;
 - its front surface lies within the profile's working distance (`out_of_working_distance`);
-- its metric size lies within the profile's plausible range for the fruit (`implausible_size`).
+- its metric size lies within the profile's plausible range for the fruit (`implausible_size`); of a fruit
+  seen only in part (partial, occluded, cut by the image edge) the size measured is a lower bound, which
+  can be too large but not too small.
 
 A detection that fails is flagged `not_fruit` with its reason; it stays in detections.csv but never
 sizes a fruit. Where there is too little depth inside or around it to judge, it is flagged
@@ -37,6 +39,7 @@ import numpy as np
 from fieldsize.depth_check_options import DepthCheckOptions
 from fieldsize.types import CameraIntrinsics, Detections, Flag, Frame, Measurements
 
+SEEN_IN_PART = Flag.PARTIAL | Flag.OCCLUDED | Flag.EDGE_CUT
 FRONT_PERCENTILE = 25  # of the interior's depth: the fruit's front half, robust to background in the box
 RADIUS_SHARE = 0.25  # the step must exceed this share of the fruit's radius (a sphere steps back ~ r)
 MIN_PIXELS = 12  # fewer valid depth pixels inside: not enough to judge
@@ -74,6 +77,18 @@ class DepthCheck:
             flags[i] |= int(self.verdict(frame, detections, measurements, i))
         return replace(measurements, flags=flags)
 
+    def confirmed(self, frame: Frame, detections: Detections) -> np.ndarray:
+        """Which detections of weak evidence (flagged weak_evidence) the check finds a fruit before they are
+        sized, judged by their boxes' size at their front's distance: those it cannot judge are not kept."""
+        weak = (detections.flags & int(Flag.WEAK_EVIDENCE)) != 0
+        keep = ~weak
+        if weak.any():
+            n = len(detections)
+            unsized = Measurements(np.full((n, 3), np.nan), np.full(n, np.nan), np.full(n, np.nan))
+            for i in np.flatnonzero(weak):
+                keep[i] = self.verdict(frame, detections, unsized, int(i)) == Flag.NONE
+        return keep
+
     def verdict(self, frame: Frame, detections: Detections, measurements: Measurements, i: int) -> Flag:
         o = self.options
         region, window = _region(frame.shape, detections, i)
@@ -86,7 +101,10 @@ class DepthCheck:
         if not o.distance_mm[0] <= front <= o.distance_mm[1]:
             return Flag.NOT_FRUIT | Flag.OUT_OF_WORKING_DISTANCE
         size = _size_mm(detections, measurements, i, front, frame.intrinsics.fx)
-        if o.size_mm is not None and np.isfinite(size) and not o.size_mm[0] <= size <= o.size_mm[1]:
+        # Of a fruit seen in part (hidden, cut by the image edge, its outline too little seen) the size is
+        # that of the part: a lower bound, too large or not, but never too small.
+        in_part = (int(measurements.flags[i]) | int(detections.flags[i])) & int(SEEN_IN_PART)
+        if o.size_mm is not None and np.isfinite(size) and (size > o.size_mm[1] or (size < o.size_mm[0] and not in_part)):
             return Flag.NOT_FRUIT | Flag.IMPLAUSIBLE_SIZE
         steps = _outline_steps(region, depth)
         if steps.size < MIN_SECTORS:

@@ -128,6 +128,9 @@ class Measuring:
     def measure(self, frame: Frame, timings: dict[str, float]) -> FrameResult:
         t0 = time.perf_counter()
         detections = self.detector.detect(frame)
+        weak = (detections.flags & int(Flag.WEAK_EVIDENCE)) != 0
+        if weak.any():  # offered for the depth check to confirm: without one, none is kept
+            detections = detections[self.depth_check.confirmed(frame, detections) if self.depth_check else ~weak]
         t1 = time.perf_counter()
         samples = self.sampler.sample(frame, detections)
         t2 = time.perf_counter()

@@ -40,6 +40,8 @@ class Flag(enum.IntFlag):
     REFERENCE = enum.auto()  # a reference object (e.g. a tennis ball), not a fruit: never counted, sized or exported
     RANGED_BY_REFERENCE = enum.auto()  # its distance is that of a reference of known size (nearest, or their plane)
     NO_REFERENCE = enum.auto()  # no usable reference in the frame to range it by: not sized
+    # the detector alone was not sure (a weak colour): kept only because the depth check found a fruit there
+    WEAK_EVIDENCE = enum.auto()
 
     @classmethod
     def describe(cls, value: int) -> str:

@@ -85,7 +85,7 @@ BROWN = {  # C* / (L* + 16) 0.55-0.67: like breaker tomatoes; rejected by the st
 def test_the_chroma_rule_is_what_rejects_the_background_patches():
     color, centres = patches_frame([*PALE_BACKGROUND.values(), *BROWN.values()])
     frame = make_frame(color)
-    hsv_only = profile_detector(min_chroma=None, min_chroma_ratio=None).detect(frame)
+    hsv_only = profile_detector(min_chroma=None, min_chroma_ratio=None, weak_chroma_ratio=None).detect(frame)
     # soil, bark and the browns pass the profile's HSV box (HSV calls dark orange saturated); sand, tan and
     # grey already fail its saturation >= 0.4
     names = [*PALE_BACKGROUND, *BROWN]
@@ -314,5 +314,91 @@ def test_real_photo_tomatoes_found_and_coins_and_desk_not(shared_data, photo, to
     det = profile_detector(**areas).detect(frame)
     assert all(found(det, t) for t in tomatoes)
     assert not any(found(det, p) for p in not_fruit)
-    hsv_only = profile_detector(min_chroma=None, min_chroma_ratio=None, **areas).detect(frame)
+    hsv_only = profile_detector(min_chroma=None, min_chroma_ratio=None, weak_chroma_ratio=None, **areas).detect(frame)
     assert all(found(hsv_only, p) for p in not_fruit)  # what the chroma rule removed
+
+
+PALE_ORANGE = (200, 140, 95)  # C* / (L* + 16) about 0.45: under the profile's 0.55, the colour of a pale breaker or soil
+
+
+def weak_profile_check():
+    from fieldsize.depth_check import DepthCheck
+    from fieldsize.profile import load
+
+    prof, _ = load("tomato-d435")
+    return DepthCheck(prof.depth_check)
+
+
+def test_a_pale_fruit_is_offered_as_weak_evidence_and_kept_only_where_depth_shows_a_fruit():
+    # A pale-orange fruit (a sphere 300 mm in front of the wall) and a pale-orange patch of the same size on
+    # the wall: colour cannot tell them apart, depth can.
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    fruit, patch = (200, 240, 35), (450, 240, 35)
+    color[discs((480, 640), [fruit, patch])] = PALE_ORANGE
+    frame = make_frame(color, depth_mm=spheres_depth([fruit]))
+    from fieldsize.types import Flag
+
+    assert len(profile_detector(weak_chroma_ratio=None).detect(frame)) == 0  # the chroma rule drops both
+    det = profile_detector().detect(frame)  # the profile offers both as weak evidence
+    assert len(det) == 2 and np.all(det.flags & int(Flag.WEAK_EVIDENCE))
+    kept = det[weak_profile_check().confirmed(frame, det)]
+    assert len(kept) == 1 and found(kept, fruit[:2]) and not found(kept, patch[:2])
+
+
+def test_weak_evidence_needs_depth():
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    color[discs((480, 640), [(200, 240, 35)])] = PALE_ORANGE
+    assert len(profile_detector().detect(make_frame(color))) == 0
+
+
+def test_the_pale_rim_of_a_ripe_fruit_is_not_offered_again_as_weak_evidence():
+    # A ripe fruit with a pale rim 12 px wide, and beside it, touching, a pale fruit of its own.
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    ripe, pale = (250, 240, 45), (337, 240, 40)
+    color[discs((480, 640), [pale, ripe])] = PALE_ORANGE
+    color[discs((480, 640), [(250, 240, 33)])] = FRUIT["ripe tomato"]
+    frame = make_frame(color, depth_mm=spheres_depth([ripe, pale]))
+    det = profile_detector().detect(frame)
+    det = det[weak_profile_check().confirmed(frame, det)]
+    from fieldsize.types import Flag
+
+    weak = (det.flags & int(Flag.WEAK_EVIDENCE)) != 0
+    assert int((~weak).sum()) == 1 and found(det[~weak], ripe[:2])
+    assert int(weak.sum()) == 1 and found(det[weak], pale[:2]) and not found(det[weak], ripe[:2])
+
+
+def test_weak_chroma_ratio_must_be_below_the_fruit_colour_ratio():
+    with pytest.raises(ValueError, match="weak_chroma_ratio"):
+        profile_detector(weak_chroma_ratio=0.6)
+
+
+def test_a_grey_stream_is_an_error_not_zero_detections():
+    from fieldsize.errors import PluginError
+
+    grey = np.repeat(np.random.default_rng(0).integers(0, 255, (480, 640, 1), dtype=np.uint8), 3, axis=2)
+    with pytest.raises(PluginError, match="needs a colour image, and frame 0 is grey"):
+        profile_detector().detect(make_frame(grey))
+    assert len(profile_detector().detect(make_frame())) == 0  # a black frame is a dark scene: no fruit, no error
+
+
+def test_the_survey_keeps_weak_evidence_only_where_its_depth_check_confirms_it():
+    from fieldsize import profile as profiles
+    from fieldsize.pipeline import Measuring
+    from fieldsize.types import Flag
+
+    color = np.empty((480, 640, 3), np.uint8)
+    color[:] = FOLIAGE
+    fruit, patch, ripe = (200, 240, 35), (450, 240, 35), (320, 100, 30)
+    color[discs((480, 640), [fruit, patch])] = PALE_ORANGE
+    color[discs((480, 640), [ripe])] = FRUIT["ripe tomato"]
+    frame = make_frame(color, depth_mm=spheres_depth([fruit, ripe]))
+    prof, _ = profiles.load("tomato-d435")
+    detector, sampler, sizer = profiles.build_plugins(prof)
+    checked = Measuring(detector, sampler, sizer, depth_check=weak_profile_check()).measure(frame, {})
+    weak = (checked.detections.flags & int(Flag.WEAK_EVIDENCE)) != 0
+    assert len(checked) == 2 and found(checked.detections[weak], fruit[:2]) and found(checked.detections[~weak], ripe[:2])
+    unchecked = Measuring(detector, sampler, sizer).measure(frame, {})  # no depth check: no weak evidence kept
+    assert len(unchecked) == 1 and found(unchecked.detections, ripe[:2])

@@ -5,6 +5,7 @@ sizes."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -295,3 +296,20 @@ def test_real_spheres_pass_and_the_cabinet_fronts_behind_them_fail(shared_data):
         frame = Frame(n, n / 30, rgb, depth, 0.001, k)
         assert verdicts(frame, detections(*boxes), DepthCheckOptions(enabled=True)) == (
             ["fruit"] * len(spheres) + ["not_fruit|flat"] * len(cabinet_fronts))
+
+
+def test_a_fruit_seen_in_part_is_never_too_small_only_too_large():
+    # A 14 mm sphere (under the 18 mm the profile allows) in front of a wall: too small when whole; when
+    # the sizer says only part of it was seen, its size is a lower bound and it may be a larger fruit.
+    small = np.array([0.0, 0.0, 600.0])
+    depth, _ = sphere_on_wall_mm(K, small, 7.0, 700.0)
+    frame = make_frame(depth_mm=depth)
+    det = detections(box_of(small, 7.0))
+    assert verdicts(frame, det) == ["not_fruit|implausible_size"]
+    partial = replace(unsized(1), flags=np.array([int(Flag.PARTIAL)]))
+    flags = DepthCheck(TOMATO).apply(frame, det, partial).flags
+    assert not int(flags[0]) & int(Flag.IMPLAUSIBLE_SIZE)
+    huge = np.array([0.0, 0.0, 1500.0])
+    depth, _ = sphere_on_wall_mm(K, huge, 150.0, 2200.0)
+    partial_huge = DepthCheck(TOMATO).apply(make_frame(depth_mm=depth), detections(box_of(huge, 150.0)), partial).flags
+    assert Flag.describe(int(partial_huge[0])) == "partial|not_fruit|implausible_size"

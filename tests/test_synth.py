@@ -133,6 +133,11 @@ def test_lab_truth_is_seven_whole_tomatoes_inside_their_boxes(lab) -> None:
     assert np.all((first["width_mm"] >= 50) & (first["width_mm"] <= 80))
     assert np.all(first["visible_fraction"] > 0.98)
     assert set(first["ripeness"]) <= {"ripe", "half_ripe", "breaker"}
+    # What each whole fruit shows of its skin and blush colours fills about its ellipse (the sepals apart).
+    shown = first["skin_px"] + first["blush_px"]
+    ellipse = np.pi / 4 * (first["x2"] - first["x1"]) * (first["y2"] - first["y1"])
+    assert np.all((shown > 0.8 * ellipse) & (shown <= 1.05 * ellipse))
+    assert np.any(first["blush_px"] > 0) and np.any(first["skin_px"] > 0)
     intr = d435_rig().color
     u = intr.fx * first["x_mm"] / first["z_mm"] + intr.cx
     v = intr.fy * first["y_mm"] / first["z_mm"] + intr.cy

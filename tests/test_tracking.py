@@ -466,3 +466,17 @@ def test_one_camera_path_per_table_serves_joining_and_fusion(monkeypatch):
         expected = stage.last_path.to_row(np.array([fruit.first_frame]), np.array([fruit.center_mm]))[0]
         assert np.allclose(fruit.row_center_mm, expected)
     assert stage.finish() is final  # the end is made once
+
+
+def test_a_fruit_is_detectable_by_the_colour_it_shows_not_by_its_ripeness_stage():
+    from fieldsize.bench.counting import seeable_colours, shows_fruit_colour
+
+    colours = seeable_colours("tomato-d435")
+    assert colours["ripe"][0] and not colours["breaker"][0] and colours["breaker"][1] and not any(colours["green"])
+    # A breaker turned with its blush away shows only its yellow-green skin; turned towards the camera it shows
+    # enough of the blush for the detector's smallest blob.
+    assert not shows_fruit_colour(colours["breaker"], skin_px=2000, blush_px=40, least_px=150)
+    assert shows_fruit_colour(colours["breaker"], skin_px=500, blush_px=900, least_px=150)
+    assert shows_fruit_colour(colours["ripe"], skin_px=160, blush_px=0, least_px=150)
+    assert not shows_fruit_colour(colours["green"], skin_px=5000, blush_px=0, least_px=150)
+    assert shows_fruit_colour(colours["breaker"], skin_px=-1, blush_px=-1, least_px=150)  # an older truth file

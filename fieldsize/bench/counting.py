@@ -1,8 +1,12 @@
 """Counting benchmark: fruits.csv against the synth truth on `row` recordings (issue 5).
 
-Detectable truth fruit: a fruit whose ripeness stage has a skin or blush colour in one of the profile
-detector's HSV ranges (so the detector can see it at all), at least `MIN_VISIBLE` visible in at least
-`MIN_FRAMES` frames. Each fused fruit belongs to the truth fruit that most of its detections matched
+Detectable truth fruit: a fruit at least `MIN_VISIBLE` visible in at least `MIN_FRAMES` frames that shows
+the camera, in those frames, at least the detector's smallest blob area (`min_area_px`, scaled to the
+recording's focal length as the detector scales it) of a surface colour in one of the profile detector's
+HSV ranges: its skin, its blush or both (the truth's `skin_px` and `blush_px`; a breaker whose blush faces
+away shows only its yellow-green skin). The colour is the surface's, not the image's: a fruit the light
+or the camera's exposure makes hard to see is still detectable. Truth files without those columns fall
+back to the stage's colours alone. Each fused fruit belongs to the truth fruit that most of its detections matched
 (per frame, one-to-one box matching at IoU >= 0.3), over every track fragment it joined.
 """
 
@@ -53,8 +57,9 @@ class CountResult:
         return 100.0 * (self.counted - self.detectable) / max(self.detectable, 1)
 
 
-def seeable_stages(profile_name: str) -> set[str]:
-    """Ripeness stages of the synth whose colours the profile's colour detector accepts."""
+def seeable_colours(profile_name: str) -> dict[str, tuple[bool, bool]]:
+    """Per ripeness stage of the synth: whether the profile's colour detector accepts its skin colour and
+    its blush colour."""
     from fieldsize.synth.plants import STAGES
 
     prof, _ = profiles.load(profile_name)
@@ -62,13 +67,42 @@ def seeable_stages(profile_name: str) -> set[str]:
     cfg = detector.config
     ranges = [*cfg.ranges, *([cfg.green_range] if getattr(cfg, "green_range", None) else [])]
     bounds = [b for r in ranges for b in r.bounds()]
-    out = set()
-    for stage, (skin, blush, _amount) in STAGES.items():
-        for rgb in (skin, blush):
-            hsv = cv2.cvtColor(np.uint8(np.round(np.array(rgb) * 255)).reshape(1, 1, 3), cv2.COLOR_RGB2HSV_FULL)
-            if any(cv2.inRange(hsv, lo, hi)[0, 0] for lo, hi in bounds):
-                out.add(stage)
-    return out
+
+    def accepted(rgb: tuple[float, float, float]) -> bool:
+        hsv = cv2.cvtColor(np.uint8(np.round(np.array(rgb) * 255)).reshape(1, 1, 3), cv2.COLOR_RGB2HSV_FULL)
+        return any(cv2.inRange(hsv, lo, hi)[0, 0] for lo, hi in bounds)
+
+    return {stage: (accepted(skin), accepted(blush) and amount > 0) for stage, (skin, blush, amount) in STAGES.items()}
+
+
+def shows_fruit_colour(accepted: tuple[bool, bool], skin_px: float, blush_px: float, least_px: float) -> bool:
+    """Whether a fruit shows the camera at least `least_px` pixels of a surface colour the detector accepts
+    (`accepted`: its skin colour, its blush colour). Without pixel counts (-1: an older truth file) the
+    stage's colours alone decide."""
+    skin_ok, blush_ok = accepted
+    if skin_px < 0 or blush_px < 0:
+        return skin_ok or blush_ok
+    return skin_px * skin_ok + blush_px * blush_ok >= max(least_px, 1.0)
+
+
+def smallest_blob_px(profile_name: str, fx: float) -> float:
+    """The colour detector's smallest blob area at focal length `fx`, in pixels (0 for another detector)."""
+    prof, _ = profiles.load(profile_name)
+    detector, _, _ = profiles.build_plugins(prof)
+    cfg = detector.config
+    area = float(getattr(cfg, "min_area_px", 0) or 0)
+    reference = getattr(cfg, "areas_at_fx", None)
+    return area * (fx / reference) ** 2 if reference else area
+
+
+def recording_fx(recording: Path) -> float | None:
+    """The colour focal length the synth recorded beside a recording (its scene JSON), if any."""
+    import json
+
+    try:
+        return float(json.loads(recording.with_suffix(".scene.json").read_text())["color_intrinsics"]["fx"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 @dataclass
@@ -125,15 +159,21 @@ def count_recording(recording: Path, seed: int, profile_name: str, out_dir: Path
     (the count, the surveyed row, its detections.csv rows if `keep_detections` else [])."""
     row = survey_row(recording, profile_name, out_dir)
     truth, fruits, owners, true_size, stats = row.truth, row.fruits, row.owners, row.true_size, row.stats
-    stages = seeable_stages(profile_name)
+    colours = seeable_colours(profile_name)
+    fx = recording_fx(recording)
+    least_px = smallest_blob_px(profile_name, fx) if fx else 0.0
     seen: Counter = Counter()
     all_fruit = set()
     stage_of: dict[int, str] = {}
     for cols in truth.values():
-        for fid, ripe, vis in zip(cols["fruit_id"], cols["ripeness"], cols["visible_fraction"]):
+        n = len(cols["fruit_id"])
+        skin_px = cols.get("skin_px", np.full(n, -1.0))
+        blush_px = cols.get("blush_px", np.full(n, -1.0))
+        for fid, ripe, vis, skin, blush in zip(cols["fruit_id"], cols["ripeness"], cols["visible_fraction"],
+                                              skin_px, blush_px):
             all_fruit.add(int(fid))
             stage_of[int(fid)] = str(ripe)
-            if ripe in stages and vis >= MIN_VISIBLE:
+            if vis >= MIN_VISIBLE and shows_fruit_colour(colours.get(str(ripe), (False, False)), skin, blush, least_px):
                 seen[int(fid)] += 1
     detectable = {fid for fid, n in seen.items() if n >= MIN_FRAMES}
     per_truth = Counter(o for o in owners if o in detectable)

@@ -463,7 +463,7 @@ def _board_pose(rng: np.random.Generator, rig: Rig, half: tuple[float, float], c
 # Randomised scenes (issue 10): every seed draws its background, light, fruit, clusters, distractors and
 # image size, none of them chosen to suit the methods. Static camera; the truth lists the fruit only.
 
-RANDOM_SCENES_VERSION = 6  # bump on any change to what a seed draws (benchmark caches are keyed on it)
+RANDOM_SCENES_VERSION = 7  # bump on any change to what a seed draws (benchmark caches are keyed on it)
 RANDOM_BACKGROUNDS = ("soil", "bark", "dead_leaves", "sand", "sky")
 RANDOM_LIGHTS = ("sun", "shade", "night_flash")
 RANDOM_SIZES = ((640, 480), (848, 480), (1280, 720), (1920, 1080))  # the D435 colour modes

@@ -53,17 +53,24 @@ def _sigmoid(x: np.ndarray) -> np.ndarray:
     return 1.0 / (1.0 + np.exp(-x))
 
 
-def fruit_albedo(fruit: Fruit, p: np.ndarray) -> np.ndarray:
+def fruit_skin(fruit: Fruit, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At camera-frame points on a fruit: the blush's share of the skin colour (0-1), the texture waves,
+    and which points lie on the sepals."""
     s = fruit.surface_direction_world(p)
     waves = np.sin(s @ fruit.waves[:, :3].T + fruit.waves[:, 3]).sum(axis=1) / np.sqrt(len(fruit.waves))
-    albedo = np.broadcast_to(np.asarray(fruit.albedo), s.shape).copy()
+    mix = np.zeros(len(s))
     if fruit.blush_amount > 0:
         mix = _sigmoid(5.0 * (s @ fruit.blush_direction - 1.0 + 2.0 * fruit.blush_amount) + 1.5 * waves)
-        albedo += mix[:, None] * (np.asarray(fruit.blush) - albedo)
-    albedo *= (1.0 + 0.05 * waves)[:, None]
     up = -s[:, 1]  # world y points down
     azimuth = np.arctan2(s[:, 2], s[:, 0])
-    sepals = up > 0.95 - 0.06 * np.cos(5.0 * azimuth)
+    return mix, waves, up > 0.95 - 0.06 * np.cos(5.0 * azimuth)
+
+
+def fruit_albedo(fruit: Fruit, p: np.ndarray) -> np.ndarray:
+    mix, waves, sepals = fruit_skin(fruit, p)
+    albedo = np.broadcast_to(np.asarray(fruit.albedo), (len(p), 3)).copy()
+    albedo += mix[:, None] * (np.asarray(fruit.blush) - albedo)
+    albedo *= (1.0 + 0.05 * waves)[:, None]
     albedo[sepals] = _SEPAL
     return albedo
 

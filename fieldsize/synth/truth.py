@@ -4,7 +4,9 @@ Coordinates: the fruit centre in the COLOUR camera frame (mm; x right, y down, z
 are the fruit's true diameters. The box is the projected silhouette of the whole fruit in colour pixels
 (pixel centres at integer coordinates, the pinhole model's convention), clipped to the pixel centres of
 the image, [0, W-1] x [0, H-1]. `visible_fraction` = silhouette pixels where the fruit is the nearest
-surface / all its silhouette pixels, counting those beyond the image edge as not visible.
+surface / all its silhouette pixels, counting those beyond the image edge as not visible. `skin_px` and
+`blush_px` count the visible pixels of its skin colour and of its blush colour (where the blush makes up
+over half the colour; sepals are neither): what colour the camera can see of it, whatever the light.
 """
 
 from __future__ import annotations
@@ -18,16 +20,18 @@ from fieldsize.errors import SourceError
 from fieldsize.synth.objects import Fruit
 from fieldsize.synth.raycast import View
 from fieldsize.synth.rig import rays_beyond
+from fieldsize.synth.shading import fruit_skin
 
 COLUMNS: tuple[str, ...] = (
     "frame", "fruit_id", "class_name", "ripeness", "x_mm", "y_mm", "z_mm", "height_mm", "width_mm",
-    "x1", "y1", "x2", "y2", "visible_fraction",
+    "x1", "y1", "x2", "y2", "visible_fraction", "skin_px", "blush_px",
 )
+OPTIONAL = ("skin_px", "blush_px")  # absent from truth files written before them: read as -1
 DTYPE = np.dtype([
     ("frame", np.int64), ("fruit_id", np.int64), ("class_name", "U32"), ("ripeness", "U16"),
     ("x_mm", np.float64), ("y_mm", np.float64), ("z_mm", np.float64), ("height_mm", np.float64),
     ("width_mm", np.float64), ("x1", np.float64), ("y1", np.float64), ("x2", np.float64), ("y2", np.float64),
-    ("visible_fraction", np.float64),
+    ("visible_fraction", np.float64), ("skin_px", np.int64), ("blush_px", np.int64),
 ])
 _FORMATS = {"x_mm": "{:.3f}", "y_mm": "{:.3f}", "z_mm": "{:.3f}", "height_mm": "{:.3f}", "width_mm": "{:.3f}",
             "x1": "{:.3f}", "y1": "{:.3f}", "x2": "{:.3f}", "y2": "{:.3f}", "visible_fraction": "{:.4f}"}
@@ -54,6 +58,12 @@ def truth_rows(frame: int, view: View) -> list[dict[str, object]]:
             whole = int(np.count_nonzero(np.isfinite(obj.intersect(*rays_beyond(intr, lines, cols)))))
         roi = view.rois.get(index)
         seen = int(np.count_nonzero(view.ids[roi] == index)) if roi is not None else 0
+        skin_px = blush_px = 0
+        hits = view.hits(index)
+        if hits is not None:
+            mix, _, sepals = fruit_skin(obj, hits[2])
+            blush_px = int(np.count_nonzero((mix > 0.5) & ~sepals))
+            skin_px = int(np.count_nonzero((mix <= 0.5) & ~sepals))
         rows.append({
             "frame": frame,
             "fruit_id": obj.fruit_id,
@@ -69,6 +79,8 @@ def truth_rows(frame: int, view: View) -> list[dict[str, object]]:
             "x2": float(np.clip(x2, 0, w - 1)),
             "y2": float(np.clip(y2, 0, h - 1)),
             "visible_fraction": seen / whole if whole else 0.0,
+            "skin_px": skin_px,
+            "blush_px": blush_px,
         })
     return rows
 
@@ -100,8 +112,8 @@ def load_truth(path: str | Path) -> np.ndarray:
         raise SourceError(f"{path}: cannot read the truth file ({exc.strerror})") from None
     with f:
         reader = csv.DictReader(f)
-        missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
+        missing = [c for c in COLUMNS if c not in (reader.fieldnames or []) and c not in OPTIONAL]
         if missing:
             raise SourceError(f"{path}: not a synth truth file, it lacks columns {', '.join(missing)}")
-        records = [tuple(row[c] for c in COLUMNS) for row in reader]
+        records = [tuple(row.get(c, "-1") for c in COLUMNS) for row in reader]
     return np.array(records, dtype=DTYPE) if records else np.zeros(0, dtype=DTYPE)

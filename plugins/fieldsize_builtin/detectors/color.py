@@ -35,6 +35,7 @@ import numpy as np
 from pydantic import Field, model_validator
 from typing_extensions import Self
 
+from fieldsize.errors import PluginError
 from fieldsize.protocols import PluginConfig
 from fieldsize.types import Detections, Flag, Frame
 from fieldsize_builtin._color_ranges import ColorRange, Degrees, Unit
@@ -173,14 +174,16 @@ def chroma_mask(lab: np.ndarray, min_chroma: float | None, min_ratio: float | No
 
 
 def _chroma_candidates(rgb: np.ndarray, candidates: np.ndarray, min_chroma: float | None,
-                       min_ratio: float | None) -> np.ndarray:
-    """The candidates (uint8 mask) that pass the chroma rule; Lab is computed for them alone."""
+                       *ratios: float | None) -> list[np.ndarray]:
+    """The candidates (uint8 mask) that pass the chroma rule, one mask per minimum ratio; Lab is computed
+    for them alone, once."""
     where = np.flatnonzero(candidates)
-    out = np.zeros(candidates.shape, np.uint8)
+    outs = [np.zeros(candidates.shape, np.uint8) for _ in ratios]
     if where.size:
         lab = cv2.cvtColor(np.ascontiguousarray(rgb.reshape(-1, 3)[where]).reshape(-1, 1, 3), cv2.COLOR_RGB2Lab)
-        out.reshape(-1)[where[chroma_pass(lab, min_chroma, min_ratio)]] = 255
-    return out
+        for out, ratio in zip(outs, ratios):
+            out.reshape(-1)[where[chroma_pass(lab, min_chroma, ratio)]] = 255
+    return outs
 
 
 def _hysteresis(strong: np.ndarray, weak: np.ndarray) -> np.ndarray:
@@ -345,6 +348,24 @@ def _solidity_behind(parts: list[np.ndarray], depth_mm: np.ndarray) -> list[floa
     return out
 
 
+def _grey(rgb: np.ndarray) -> bool:
+    """Whether an RGB image is a grey picture (equal channels everywhere, not all one level: a black frame
+    is a dark scene, not a grey stream), looking at a sparse grid first."""
+    sparse = rgb[::7, ::7]
+    if not (np.array_equal(sparse[..., 0], sparse[..., 1]) and np.array_equal(sparse[..., 1], sparse[..., 2])):
+        return False
+    red = rgb[..., 0]
+    return bool(np.array_equal(red, rgb[..., 1]) and np.array_equal(red, rgb[..., 2]) and red.min() != red.max())
+
+
+def _largest(components: list[_Component], count: int) -> list[_Component]:
+    """The `count` components of largest mask, in their order."""
+    if count <= 0:
+        return []
+    keep = sorted(np.argsort([-int(c.mask.sum()) for c in components], kind="stable")[:count])
+    return [components[i] for i in keep]
+
+
 def _ellipse_kernel(diameter_px: float) -> np.ndarray:
     size = 2 * int(diameter_px / 2) + 1  # odd, so the kernel is centred and the mask does not shift
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
@@ -390,6 +411,16 @@ class ColorDetector:
             description="Hysteresis on the chroma ratio: candidates down to this C* / (L* + 16) are kept where they "
             "touch a region that passes min_chroma_ratio (a fruit's paler rim, highlight edge or blush), never "
             "on their own. None = no growing (default).",
+        )
+        weak_chroma_ratio: float | None = Field(
+            None,
+            ge=0.0,
+            le=5.0,
+            description="Also offer regions of candidates down to this C* / (L* + 16) that hold no fruit-colour "
+            "blob (a breaker's pale blush, a fruit the camera's white balance greyed) as detections of weak "
+            "evidence, flagged weak_evidence: soil, bark and dead leaves share these colours, so such a "
+            "detection is kept only where the depth check finds a fruit (a convex body in front of its "
+            "surroundings, of plausible size), never without depth. None = off (default).",
         )
         otsu_lightness: bool = Field(
             False,
@@ -513,6 +544,9 @@ class ColorDetector:
         def _intervals_ordered(self) -> Self:
             if self.min_area_px > self.max_area_px:
                 raise ValueError(f"min_area_px {self.min_area_px} is above max_area_px {self.max_area_px}")
+            if self.weak_chroma_ratio is not None and not (self.min_chroma_ratio or 0.0) > self.weak_chroma_ratio:
+                raise ValueError(f"weak_chroma_ratio {self.weak_chroma_ratio} must be below min_chroma_ratio "
+                                 f"({self.min_chroma_ratio}): it offers the candidates that fail it")
             for name in ("lab_a", "lab_b"):
                 interval = getattr(self, name)
                 if interval is not None and interval[0] > interval[1]:
@@ -558,17 +592,26 @@ class ColorDetector:
                 high[channel] = min(255, math.floor(interval[1]) + 128)
         return np.array(low, np.uint8), np.array(high, np.uint8)
 
-    def _colour_mask(self, rgb: np.ndarray) -> np.ndarray:
+    def _colour_masks(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """The fruit-colour mask, and with `weak_chroma_ratio` the weak-colour mask (which holds it)."""
         hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV_FULL)
         mask = cv2.inRange(hsv, *self._bounds[0])
         for low, high in self._bounds[1:]:
             mask |= cv2.inRange(hsv, low, high)
-        chroma_rule = self.config.min_chroma is not None or self.config.min_chroma_ratio is not None
-        if chroma_rule and mask.any():
-            c = self.config
-            strong = _chroma_candidates(rgb, mask, c.min_chroma, c.min_chroma_ratio)
-            grow = c.grow_chroma_ratio
-            mask = strong if grow is None else _hysteresis(strong, _chroma_candidates(rgb, mask, c.min_chroma, grow))
+        c = self.config
+        weak = None
+        if (c.min_chroma is not None or c.min_chroma_ratio is not None) and mask.any():
+            ratios = [c.min_chroma_ratio, *[r for r in (c.grow_chroma_ratio, c.weak_chroma_ratio) if r is not None]]
+            strong, *lower = _chroma_candidates(rgb, mask, c.min_chroma, *ratios)
+            if c.grow_chroma_ratio is not None:
+                strong = _hysteresis(strong, lower.pop(0))
+            weak = lower.pop(0) if c.weak_chroma_ratio is not None else None
+            mask = strong
+        mask = self._lab_filters(rgb, mask)
+        return mask, None if weak is None else self._lab_filters(rgb, weak)
+
+    def _lab_filters(self, rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """`mask` less the candidates that Otsu's lightness threshold or the a*/b* intervals drop."""
         if not (self.config.otsu_lightness or self._chroma_bounds is not None) or not mask.any():
             return mask
         lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2Lab)
@@ -586,6 +629,29 @@ class ColorDetector:
         if self._chroma_bounds is not None:
             mask &= cv2.inRange(lab, *self._chroma_bounds)
         return mask
+
+    def _weak_only(self, weak: np.ndarray, strong: np.ndarray, full_shape: tuple[int, int]) -> np.ndarray:
+        """The (cleaned) weak-colour mask less the fruit-colour blobs large enough to be detections and a margin
+        around them: a fruit found by its colour is never found again by its paler rim, while a pale fruit
+        touching it is still offered on its own."""
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(strong, connectivity=8, ltype=cv2.CV_32S)
+        pixel_area = (full_shape[0] / strong.shape[0]) * (full_shape[1] / strong.shape[1])
+        kept = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * pixel_area >= self.config.min_area_px * self._area_scale) + 1
+        if not kept.size:
+            return weak
+        claimed = fill_holes(np.isin(labels, kept).view(np.uint8) * np.uint8(255), None)
+        margin = max(self.config.close_px, self.config.open_px, 3) / self._scale
+        claimed = cv2.dilate(claimed, _ellipse_kernel(2 * margin + 1))
+        # What is left of a pale rim is a thin ring: an opening as wide as the smallest fruit's radius
+        # removes it and keeps a pale fruit. A wider rim would close, holes filled, into that fruit again.
+        smallest_radius = math.sqrt(self.config.min_area_px * self._area_scale / math.pi) / self._scale
+        rest = cv2.morphologyEx(weak & ~claimed, cv2.MORPH_OPEN, _ellipse_kernel(max(smallest_radius, 3.0)))
+        n_rest, rest_labels = cv2.connectedComponents(fill_holes(rest, None), connectivity=8, ltype=cv2.CV_32S)
+        encloses = np.zeros(n_rest, bool)
+        encloses[rest_labels[np.isin(labels, kept)]] = True
+        encloses[0] = False
+        rest[encloses[rest_labels]] = 0
+        return rest
 
     def _clean(self, mask: np.ndarray) -> np.ndarray:
         if self._open is not None:
@@ -691,6 +757,11 @@ class ColorDetector:
     def detect(self, frame: Frame) -> Detections:
         rgb = frame.color
         h, w = frame.shape
+        if _grey(rgb):
+            raise PluginError(
+                f"the color detector needs a colour image, and frame {frame.index} is grey (R = G = B in every "
+                "pixel: a y8 or infrared stream recorded as colour?); record the RGB stream, or use a learned detector"
+            )
         s = self._working_scale((h, w))
         if s != self._scale:
             self._set_scale(s)
@@ -699,16 +770,25 @@ class ColorDetector:
         self._fx = frame.intrinsics.fx
         if s > 1:
             rgb = cv2.resize(rgb, (max(1, int(w / s)), max(1, int(h / s))), interpolation=cv2.INTER_AREA)
-        mask = self._clean(self._colour_mask(rgb))
-        components = self._components(mask, (h, w), self._depth(frame, mask.shape), frame.depth_mm_per_unit)
+        strong, weak = self._colour_masks(rgb)
+        mask = self._clean(strong)
+        depth = self._depth(frame, mask.shape)
+        components = self._components(mask, (h, w), depth, frame.depth_mm_per_unit)
+        weak_components: list[_Component] = []
+        if weak is not None and frame.depth.any():
+            weak_only = self._weak_only(self._clean(weak), mask, (h, w))
+            weak_components = self._components(weak_only, (h, w), depth, frame.depth_mm_per_unit)
         cap = self.config.max_detections
-        if cap is not None and len(components) > cap:
+        if cap is not None and len(components) + len(weak_components) > cap:
             if not self._warned_cap:
                 self._warned_cap = True
                 log.warning("warning: color detector: %d blobs in frame %d, kept the largest %d (max_detections); "
-                            "later frames over the limit are not reported", len(components), frame.index, cap)
-            largest = sorted(np.argsort([-int(c.mask.sum()) for c in components], kind="stable")[:cap])
-            components = [components[i] for i in largest]
+                            "later frames over the limit are not reported", len(components) + len(weak_components),
+                            frame.index, cap)
+            components = _largest(components, cap)
+            weak_components = _largest(weak_components, cap - len(components))
+        n_strong = len(components)
+        components = components + weak_components
         n = len(components)
         if n == 0:
             return Detections.empty()
@@ -721,6 +801,7 @@ class ColorDetector:
         m = self.config.edge_margin_px
         edge = (xyxy[:, 0] <= m) | (xyxy[:, 1] <= m) | (xyxy[:, 2] >= w - m) | (xyxy[:, 3] >= h - m)
         flags = np.where(edge, int(Flag.EDGE_CUT), 0).astype(np.int64)
+        flags[n_strong:] |= int(Flag.WEAK_EVIDENCE)
         tests = self.config.ellipse_tests
         if tests is not None:
             rejected = np.array([not tests.passed(c.mask) for c in components])

@@ -15,6 +15,10 @@ detector:
     # when breakers need not be found (docs/methods.md, "Colour detector").
     min_chroma: 20
     min_chroma_ratio: 0.55
+    # Regions down to 0.35 (above tan and grey) that hold no such blob, a pale breaker's blush or a fruit the
+    # camera's white balance greyed, are offered as weak evidence: kept only where the depth check finds a
+    # fruit there, never without depth (soil and wood share these colours).
+    weak_chroma_ratio: 0.35
     open_px: 3
     close_px: 7
     min_area_px: 150
