@@ -208,9 +208,9 @@ def markdown(results: list[CountResult], frames: int, profile_name: str, command
     lines = [
         "# Counting fruit on a row", "", f"Command: `{command}`", "",
         f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, {time.strftime('%Y-%m-%d')}. Synthetic `row` "
-        f"recordings of {frames} frames (640x480), profile `{profile_name}`. Detectable: truth fruit whose ripeness "
-        f"colours the profile's detector accepts, at least {MIN_VISIBLE:.0%} visible in at least {MIN_FRAMES} "
-        "frames. Found: detectable fruit with a fused fruit of their own; missed: detectable fruit without; "
+        f"recordings of {frames} frames (640x480), profile `{profile_name}`. Detectable: truth fruit at least "
+        f"{MIN_VISIBLE:.0%} visible, showing at least the detector's smallest blob of a surface colour it accepts "
+        f"(skin or blush), in at least {MIN_FRAMES} frames. Found: detectable fruit with a fused fruit of their own; missed: detectable fruit without; "
         "duplicates: extra fused fruit on one truth fruit; unmatched: fused fruit on no truth fruit. The rest of "
         "the count are fused fruit on truth fruit seen too little to be called detectable (real fruit, partly "
         "hidden or at the start or end of the row).", "",

@@ -330,8 +330,9 @@ def counting_markdown(scenes: list[RandomCount], fixed: list[Any], frames: int, 
         f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, {time.strftime('%Y-%m-%d')}. {len(scenes)} "
         f"scenes of `fieldsize synth random` (seeds 0-{len(scenes) - 1}, {frames} frames each, static camera; see "
         f"docs/synth.md) surveyed with profile `{profile_name}` (its depth check on), fruits.csv against the truth "
-        f"as in counting.md: detectable = a truth fruit of a stage the detector's colours accept, at least "
-        f"{COUNT_VISIBLE:.0%} visible in at least {MIN_FRAMES} frames. Unmatched fused fruit (on no truth fruit) "
+        f"as in counting.md: detectable = a truth fruit at least {COUNT_VISIBLE:.0%} visible, showing at "
+        f"least the detector's smallest blob of a surface colour it accepts (skin or blush, whatever the light), "
+        f"in at least {MIN_FRAMES} frames. Unmatched fused fruit (on no truth fruit) "
         "are split by what lies under most of their detections: a distractor (a fruit-coloured painted plate "
         "or a wooden post: 'background counted'), the brown or sky background, or a truth fruit's box without "
         "a match (merged touching fruit, fragments).", "",
