@@ -20,6 +20,10 @@ class PluginError(FieldsizeError):
     """A plugin is unknown, cannot be imported, or does not follow its protocol."""
 
 
+class ModelOutputError(PluginError):
+    """A model ran but gave numbers no result can be made of (NaN or infinite outputs); names the model."""
+
+
 class SourceError(FieldsizeError):
     """An input (recording, folder, camera) is missing, unreadable, truncated or has no usable data."""
 

@@ -21,7 +21,6 @@ from collections.abc import Sequence
 from pathlib import Path, PurePath
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
 from fieldsize import registry
@@ -30,6 +29,7 @@ from fieldsize.errors import ConfigError, PluginError, format_validation_error
 from fieldsize.depth_check_options import DepthCheckOptions
 from fieldsize.fusion_options import FusionOptions
 from fieldsize.mass import MassModel
+from fieldsize.yaml_load import YamlProblem, loads, read_text
 from fieldsize.profile_files import (  # re-exported: callers look a profile up here
     DEFAULT_PROFILE as DEFAULT_PROFILE,
     PROFILE_PATH_ENV as PROFILE_PATH_ENV,
@@ -48,7 +48,11 @@ class RecordingOptions(BaseModel):
     model_config = ConfigDict(extra="forbid")
     rerun: bool = Field(True, description="Write DIR/recording.rrd.")
     jpeg_quality: int = Field(85, ge=10, le=100, description="JPEG quality of colour frames in the recording.")
-    depth: bool = Field(True, description="Log depth images (raw, lossless).")
+    depth: bool = Field(True, description="Log depth images (lossless).")
+    color_every: int = Field(2, ge=1, le=1000, description="Log the colour image on every Nth frame (boxes, sizes and the fruit table stay on every frame).")
+    depth_every: int = Field(15, ge=1, le=1000, description="Log the depth image on every Nth frame (the viewer holds the last one in between).")
+    depth_format: Literal["png", "raw"] = Field("png", description="Depth as a 16-bit PNG (lossless, about half the size of raw) or raw.")
+    flush_every: int = Field(30, ge=1, le=1000, description="Write the recording to disk every N frames and at the end; a killed process (kill -9) loses at most the last N-1 frames of the recording.")
 
 
 GradeAxis = Literal["width", "height", "max", "mean", "mass"]
@@ -123,9 +127,9 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not sep or not path or "" in path.split("."):
         raise ConfigError(f"--set {text!r}: expected PATH=VALUE, e.g. detector.options.conf=0.3")
     try:
-        return path, yaml.safe_load(value)
-    except yaml.YAMLError:
-        raise ConfigError(f"{path}: value {value!r} is not valid YAML") from None
+        return path, loads(value)
+    except YamlProblem as exc:
+        raise ConfigError(f"--set {path}: the value is not valid YAML ({exc})") from None
 
 
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
@@ -146,20 +150,23 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
     return data
 
 
+_SECTIONS = ("detector", "sampler", "sizer")  # what every profile has: a mapping with none is not one
+
+
 def parse(
     text: str, source: str = "<profile>", default_name: str = "profile", overrides: Sequence[str] = ()
 ) -> Profile:
     """The profile in `text`, with `overrides` (`PATH=VALUE`, as `survey --set` gives them) applied
     before validation, so that an override is checked as the file is."""
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{source}: malformed YAML{where}: {problem}") from None
+        data = loads(text)
+    except YamlProblem as exc:
+        raise ConfigError(f"{source}: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a profile must be a YAML mapping, got {type(data).__name__}")
+    if not any(key in data for key in _SECTIONS):
+        # Not a profile at all (a mistyped path): its keys are the file's text, so none is echoed.
+        raise ConfigError(f"{source}: not a fieldsize profile (no {', '.join(_SECTIONS)} section)")
     if overrides:
         data = apply_overrides(data, overrides)
         source = f"{source} with --set"
@@ -172,10 +179,7 @@ def parse(
 
 def load(name_or_path: str, overrides: Sequence[str] = ()) -> tuple[Profile, Path]:
     path = resolve(name_or_path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read profile {path}: {exc.strerror}") from None
+    text = read_text(path, ConfigError, "profile")
     prof = parse(text, source=str(path), default_name=path.stem, overrides=overrides)
     prof._folder = profile_folder(path)
     return prof, path

@@ -173,7 +173,9 @@ def tracked_row(tmp_path_factory):
         mp.setenv("HOME", str(folder))
         recording = generate("row", folder / "row.db3", frames=60, seed=0).recording
         profile = folder / "tracked.yaml"
-        text = (registry_profile_text() + "tracker:\n  name: iou-3d\n").replace("name: tomato-d435\n", "name: tracked\n")
+        # the profile with its tracker left to this test (a key given twice is an error)
+        text = registry_profile_text().replace("name: tomato-d435\n", "name: tracked\n")
+        assert "tracker:\n  name: iou-3d" in text
         profile.write_text(text)
         stats, outputs = survey(str(recording), str(profile), folder / "run", rerun=False)
     return recording, stats, outputs

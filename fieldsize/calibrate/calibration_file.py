@@ -17,6 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 
 from fieldsize.errors import ConfigError, SinkError, format_validation_error
+from fieldsize.yaml_load import YamlProblem, loads, read_text
 
 FORMAT_VERSION = 1
 CheckStatus = Literal["pass", "warn", "fail", "info"]
@@ -73,16 +74,16 @@ class Calibration(BaseModel):
 
 def load_calibration(path: str | Path) -> Calibration:
     path = Path(path)
+    text = read_text(path, ConfigError, "calibration file")
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"cannot read calibration file {path}: {exc.strerror or exc}") from None
-    try:
-        data = json.loads(text) if path.suffix.lower() == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        raise ConfigError(f"{path}: malformed calibration file: {str(exc).splitlines()[0]}") from None
+        data = _json(text) if path.suffix.lower() == ".json" else loads(text)
+    except YamlProblem as exc:
+        raise ConfigError(f"{path}: malformed calibration file: {exc}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a calibration file must be a mapping, got {type(data).__name__}")
+    if data and not set(data) & set(Calibration.model_fields):
+        # Not a calibration file at all: its keys are the file's text, so none is echoed.
+        raise ConfigError(f"{path}: not a fieldsize calibration file (none of {', '.join(Calibration.model_fields)})")
     try:
         calibration = Calibration.model_validate(data)
     except ValidationError as exc:
@@ -90,6 +91,25 @@ def load_calibration(path: str | Path) -> Calibration:
     if calibration.created.tzinfo is None:
         calibration = calibration.model_copy(update={"created": calibration.created.replace(tzinfo=timezone.utc)})
     return calibration
+
+
+def _json(text: str) -> Any:
+    """A JSON document; YamlProblem (the loaders' one-line error) when it is not one, or nests too deep."""
+    try:
+        return json.loads(text, object_pairs_hook=_unique_keys)
+    except json.JSONDecodeError as exc:
+        raise YamlProblem(f"malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}", exc.lineno) from None
+    except RecursionError:
+        raise YamlProblem("nested too deep") from None
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise YamlProblem("a key is given twice")
+        out[key] = value
+    return out
 
 
 def save_calibration(calibration: Calibration, path: str | Path) -> None:

@@ -93,10 +93,24 @@ def measure_samples(frames: Iterable[Frame], input_name: str, known_mm: float | 
     return samples
 
 
+SCALE_LIMITS = (0.5, 2.0)  # DepthCorrection's: a depth camera off by more is not corrected, it is broken
+
+
 def fit_correction(measured: np.ndarray, true: np.ndarray) -> DepthCorrection:
+    """The least-squares z' = scale * z + offset; SourceError when no such correction can be trusted (a
+    scale beyond SCALE_LIMITS, or none at all): the inputs are then not flat targets at the distances given."""
     if np.ptp(true) < 1.0:
         return DepthCorrection(scale=1.0, offset_mm=float(np.mean(true - measured)))
-    scale, offset = np.polyfit(measured, true, 1)
+    with np.errstate(all="ignore"):
+        scale, offset = np.polyfit(measured, true, 1) if np.ptp(measured) > 0 else (math.inf, math.nan)
+    low, high = SCALE_LIMITS
+    if not (math.isfinite(scale) and math.isfinite(offset) and low < scale < high):
+        why = (f"its scale would be {scale:.3g}, outside {low:g}-{high:g}" if math.isfinite(scale)
+               else "every distance measured the same")
+        raise SourceError(
+            f"no depth correction fits these inputs ({why}): they are not flat targets at the distances given "
+            "(check each INPUT:MM and that the target fills the --roi)"
+        )
     return DepthCorrection(scale=float(scale), offset_mm=float(offset))
 
 
@@ -107,13 +121,15 @@ def check_distance(samples: list[DistanceSample], input_name: str = "") -> Check
     true = np.array([s.true_mm for s in samples])
     ok = np.isfinite(measured)
     measured, true = measured[ok], true[ok]
+    if len(measured) < 2:
+        raise SourceError(f"distance needs at least 2 frames with a measurable target, got {len(measured)}")
+    correction = fit_correction(measured, true)
     error = measured - true
     bias = float(error.mean())
     rmse_bc = float(np.sqrt(np.mean((error - bias) ** 2)))
     several = np.ptp(true) >= 1.0
     slope = float(np.polyfit(true, measured, 1)[0]) if several else math.nan
     r2 = float(np.corrcoef(true, measured)[0, 1] ** 2) if several else math.nan
-    correction = fit_correction(measured, true)
     corrected = correction.scale * measured + correction.offset_mm
     report = CheckReport("distance", input_name)
     if several:

@@ -94,19 +94,19 @@ def _plain_images(path: Path) -> list[tuple[str, np.ndarray]]:
 
 def _load_expected(path: Path) -> CameraIntrinsics:
     """The colour intrinsics of a camera.yaml (the folder-input format)."""
-    import yaml
     from pydantic import ValidationError
 
+    from fieldsize.errors import format_validation_error
     from fieldsize.sources.folder import CameraConfig
+    from fieldsize.yaml_load import load_file
 
+    data = load_file(path, SourceError, "--expected")
+    if not isinstance(data, dict) or "color" not in data:
+        raise SourceError(f"{path}: not a camera.yaml (no 'color' section with the colour camera's intrinsics)")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
         return CameraConfig.model_validate(data).color.to_intrinsics()
-    except OSError as exc:
-        raise SourceError(f"cannot read {path}: {exc.strerror or exc}") from None
-    except (yaml.YAMLError, ValidationError, TypeError) as exc:
-        first = str(exc).splitlines()[0]
-        raise SourceError(f"{path}: not a camera.yaml with a 'color' section ({first})") from None
+    except ValidationError as exc:
+        raise SourceError(f"{path}: not a valid camera.yaml ({format_validation_error('', exc)})") from None
 
 
 def _finish(

@@ -61,6 +61,7 @@ class Report:
     total: Table
     per_run: dict[str, Table] = field(default_factory=dict)
     reference: str | None = None  # the reference sample's file
+    reference_problems: list[str] = field(default_factory=list)  # what was left out of it
 
     @property
     def source(self) -> str:
@@ -74,9 +75,11 @@ class Report:
         return [n for n in (r.note() for r in self.runs) if n]
 
     def warnings(self) -> list[str]:
-        """One line per run whose survey did not finish (interrupted, failed, or never ended)."""
-        return [f"{r.path} did not finish (manifest status: {r.status}): only what it measured is exported"
-                for r in self.runs if not r.finished]
+        """One line per run whose survey did not finish (interrupted, failed, or never ended), and one per
+        thing left out of a run's or the reference's files (a cut last row, impossible sizes)."""
+        unfinished = [f"{r.path} did not finish (manifest status: {r.status}): only what it measured is exported"
+                      for r in self.runs if not r.finished]
+        return unfinished + [line for r in self.runs for line in r.problems] + self.reference_problems
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -155,4 +158,5 @@ def build_report(
                               "be weighed (grading by mass needs sized fruit)")
         raise ConfigError("the runs have no mass_g: grading by mass needs a profile with a mass model")
     per_run = {run.name: tabulate(run.fruits, scheme, error) for run in runs}
-    return Report(scheme, error, runs, tabulate(fruits, scheme, error, reference), per_run, reference_name)
+    return Report(scheme, error, runs, tabulate(fruits, scheme, error, reference), per_run, reference_name,
+                  list(getattr(reference, "problems", [])))

@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from fieldsize.errors import ConfigError, SourceError
+from fieldsize.export.checks import read_complete_rows, unsize_impossible
 from fieldsize.sinks.fruits_csv import read_fruits_csv
 from fieldsize.types import Flag
 
@@ -48,6 +49,7 @@ class Run:
     source: str = FRUITS  # FRUITS or DETECTIONS (no fruits.csv: one fruit per trusted detection)
     status: str | None = None  # the manifest's status (complete, interrupted, running, failed: ...); None without
     frames: int = 0  # frames with a detection, for a DETECTIONS run
+    problems: list[str] = field(default_factory=list)  # what was left out of its files, one line each
 
     @property
     def finished(self) -> bool:
@@ -64,12 +66,16 @@ class Run:
                 f"fruit, sized ones by their single measurement (no interval){repeat}")
 
 
-def read_fruits(path: Path, run: str) -> list[FruitRecord]:
-    return [
+def read_fruits(path: Path, run: str, problems: list[str] | None = None) -> list[FruitRecord]:
+    """The fruit of a fruits.csv; a cut last row and impossible sizes are left out with a line in `problems`."""
+    problems = [] if problems is None else problems
+    rows = read_complete_rows(path, read_fruits_csv, problems)
+    fruits = [
         FruitRecord(run, r.fruit_id, r.class_name, r.sized, r.height_mm, r.width_mm, r.height_ci95_mm,
                     r.width_ci95_mm, r.mass_g)
-        for r in read_fruits_csv(path)
+        for r in rows
     ]
+    return unsize_impossible(fruits, path, problems)
 
 
 def _flags(text: str, path: Path) -> int:
@@ -82,13 +88,15 @@ def _flags(text: str, path: Path) -> int:
     return int(bits)
 
 
-def read_detections(path: Path, run: str) -> tuple[list[FruitRecord], int]:
-    """One fruit per trusted detection of a detections.csv, and the number of frames with a detection."""
+def read_detections(path: Path, run: str, problems: list[str] | None = None) -> tuple[list[FruitRecord], int]:
+    """One fruit per trusted detection of a detections.csv, and the number of frames with a detection; a cut
+    last row and impossible sizes are left out with a line in `problems`."""
     from fieldsize.fusion import NOT_FOR_SIZE  # the fruit table's rule: these flags never size a fruit
     from fieldsize.sinks.csv_sink import read_detections_csv
 
+    problems = [] if problems is None else problems
     fruits, frames = [], set()
-    for k, row in enumerate(read_detections_csv(path)):
+    for k, row in enumerate(read_complete_rows(path, read_detections_csv, problems)):
         frames.add(row["frame"])
         flags = _flags(row.get("flags", ""), path)
         if flags & NOT_A_FRUIT:
@@ -98,7 +106,7 @@ def read_detections(path: Path, run: str) -> tuple[list[FruitRecord], int]:
         nan = math.nan
         fruits.append(FruitRecord(run, k, row["class_name"], sized, h if sized else nan, w if sized else nan,
                                   0.0, 0.0, m if sized else nan))
-    return fruits, len(frames)
+    return unsize_impossible(fruits, path, problems), len(frames)
 
 
 def read_run(path: Path) -> Run:
@@ -112,17 +120,27 @@ def read_run(path: Path) -> Run:
     if manifest.is_file():
         try:
             manifest_data = json.loads(manifest.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as exc:
-            raise SourceError(f"{manifest}: unreadable manifest ({exc})") from None
+        except OSError as exc:
+            raise SourceError(f"cannot read {manifest}: {exc.strerror or type(exc).__name__}") from None
+        except UnicodeDecodeError:
+            raise SourceError(f"{manifest}: unreadable manifest (not UTF-8 text)") from None
+        except json.JSONDecodeError as exc:
+            raise SourceError(f"{manifest}: unreadable manifest (not JSON: {exc.msg} at line {exc.lineno})") from None
+        except RecursionError:
+            raise SourceError(f"{manifest}: unreadable manifest (nested too deep)") from None
         if not isinstance(manifest_data, dict):
             raise SourceError(f"{manifest}: unreadable manifest (not a JSON object)")
     profile = manifest_data.get("profile") or {}
+    if not isinstance(profile, dict):
+        raise SourceError(f"{manifest}: unreadable manifest ('profile' is not a mapping)")
     status = manifest_data.get("status")
     status = " ".join(str(status).split()) if status is not None else None
+    problems: list[str] = []
     if fruits_csv.is_file():
-        return Run(path, path.name, profile, read_fruits(fruits_csv, path.name), FRUITS, status)
-    fruits, frames = read_detections(detections_csv, path.name)
-    return Run(path, path.name, profile, fruits, DETECTIONS, status, frames)
+        return Run(path, path.name, profile, read_fruits(fruits_csv, path.name, problems), FRUITS, status,
+                   problems=problems)
+    fruits, frames = read_detections(detections_csv, path.name, problems)
+    return Run(path, path.name, profile, fruits, DETECTIONS, status, frames, problems)
 
 
 def read_runs(paths: list[Path]) -> list[Run]:

@@ -12,8 +12,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -93,7 +91,9 @@ def write_json(report: Report, path: Path) -> None:
 
 
 def write_png(report: Report, path: Path) -> None:
-    os.environ.setdefault("MPLCONFIGDIR", str(Path(tempfile.gettempdir()) / "fieldsize-matplotlib"))
+    # No MPLCONFIGDIR of our own: matplotlib keeps its font cache in the user's ~/.cache/matplotlib (or
+    # MPLCONFIGDIR when the user sets it), and where that cannot be written it makes a private temporary
+    # folder and removes it at exit. (A fixed folder under /tmp was shared by every user of the machine.)
     import matplotlib
 
     matplotlib.use("Agg")

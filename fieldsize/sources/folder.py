@@ -36,7 +36,8 @@ camera.yaml:
     color: {width: 1920, height: 1080, fx: 1060.0, fy: 1060.0, cx: 960.0, cy: 540.0,
             coeffs: [0, 0, 0, 0, 0]}            # optional Brown-Conrady k1 k2 p1 p2 k3
     depth: {width: 512, height: 424, fx: 365.0, fy: 365.0, cx: 256.0, cy: 212.0}
-    depth_scale: 0.001                          # metres per depth unit (default 0.001: millimetres)
+    depth_scale: 0.001                          # metres per depth unit (default 0.001: millimetres); refused
+                                                # when it puts the scene's median depth outside 0.05-20 m
     depth_to_color:                             # p_color = R p_depth + t (default: identity)
       rotation: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
       translation: [0.052, 0.0, 0.0]            # metres
@@ -44,7 +45,8 @@ camera.yaml:
     depth_registered: false                     # true: depth is already in the colour camera
     mirror: false                               # true: images are mirrored (Kinect v2) and get flipped
     fps: 30                                     # timestamps = index / fps (default 30) ...
-    timestamps: timestamps.txt                  # ... or one time in seconds per line, in frame order
+    timestamps: timestamps.txt                  # ... or one time in seconds per line, in frame order,
+                                                # finite and increasing
     per_image:                                  # optional: a colour image's own intrinsics, by file stem
       IMG_0002: {width: 3024, height: 4032, fx: 2990.0, fy: 2990.0, cx: 1512.0, cy: 2016.0}
 
@@ -64,7 +66,6 @@ from typing import Annotated
 
 import cv2
 import numpy as np
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from fieldsize.errors import SourceError
@@ -72,6 +73,7 @@ from fieldsize.geometry import register_depth
 from fieldsize.errors import format_validation_error
 from fieldsize.sources.base import Source, SourceOptions
 from fieldsize.types import CameraIntrinsics, Extrinsics, Frame
+from fieldsize.yaml_load import YamlProblem, loads, read_text
 
 CAMERA_FILE = "camera.yaml"
 COLOR_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -138,13 +140,15 @@ def _load_camera(folder: Path) -> CameraConfig:
     if not path.is_file():
         raise SourceError(f"no {CAMERA_FILE} in {folder} (it gives the cameras' intrinsics; see docs/folder-input.md)")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        where = getattr(exc, "problem_mark", None)
-        line = f" (line {where.line + 1})" if where is not None else ""
-        raise SourceError(f"{path} is not valid YAML{line}") from None
+        data = loads(read_text(path, SourceError, CAMERA_FILE))
+    except YamlProblem as exc:
+        line = f" (line {exc.line})" if exc.line is not None else ""
+        raise SourceError(f"{path} is not valid YAML{line}: {exc}") from None
     if not isinstance(data, dict):
         raise SourceError(f"{path}: expected a mapping with 'color', 'depth', 'depth_scale'...")
+    if "color" not in data:
+        # Not a camera description at all: its keys are the file's text, so none is echoed.
+        raise SourceError(f"{path}: not a {CAMERA_FILE} (no 'color' section with the colour camera's intrinsics)")
     try:
         return CameraConfig.model_validate(data)
     except ValidationError as exc:
@@ -329,11 +333,25 @@ def _image_intrinsics(path: Path, stored_wh: tuple[int, int], steps: str, intr: 
     )
 
 
+def _imread(path: Path, flags: int, what: str) -> np.ndarray:
+    """cv2.imread, with OpenCV's own failures (a header over its pixel limit, a damaged file) as one
+    SourceError; None from OpenCV (not an image it reads) is one too."""
+    try:
+        image = cv2.imread(str(path), flags)
+    except cv2.error as exc:
+        too_big = "CV_IO_MAX_IMAGE_PIXELS" in str(exc) or "MAX_IMAGE" in str(exc)
+        why = ("its header gives more pixels than OpenCV reads (a damaged or hostile file?)" if too_big
+               else "OpenCV failed to decode it")
+        raise SourceError(f"cannot read {what} {path}: {why}") from None
+    if image is None:
+        raise SourceError(f"cannot read {what} {path}")
+    return image
+
+
 def _read_color(path: Path) -> tuple[np.ndarray, str]:
-    """(the image as stored, RGB; the steps turning it upright from its EXIF Orientation)."""
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION)
-    if bgr is None:
-        raise SourceError(f"cannot read colour image {path}")
+    """(the image as stored, RGB; the steps turning it upright from its EXIF Orientation). A grey image is
+    read as three equal channels."""
+    bgr = _imread(path, cv2.IMREAD_COLOR | cv2.IMREAD_IGNORE_ORIENTATION, "colour image")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), _ORIENTATION_STEPS[exif_orientation(path)]
 
 
@@ -349,9 +367,7 @@ def _read_depth(path: Path) -> np.ndarray:
         if values.min(initial=0) < 0 or values.max(initial=0) > 65535:
             raise SourceError(f"depth array {path} has values outside 0..65535 depth units")
         return np.round(values).astype(np.uint16)
-    depth = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if depth is None:
-        raise SourceError(f"cannot read depth image {path}")
+    depth = _imread(path, cv2.IMREAD_UNCHANGED, "depth image")
     if depth.dtype != np.uint16 or depth.ndim != 2:
         channels = 1 if depth.ndim == 2 else depth.shape[2]
         raise SourceError(f"depth image {path} must be a 1-channel 16-bit PNG, got {depth.dtype} x{channels}")
@@ -365,15 +381,62 @@ def _check_size(path: Path, image: np.ndarray, intr: CameraIntrinsics, what: str
 
 
 def _read_timestamps(path: Path, count: int) -> list[float]:
-    if not path.is_file():
+    """One time in seconds per non-blank line, finite and increasing: the tracker and the camera-motion
+    estimate divide by the time between frames, so a repeated or backward time is refused here (naming its
+    line) rather than passed on. A line that is not a number is named by its number only: the file may be
+    any file (`timestamps: /etc/passwd`), so its text is not echoed."""
+    if not path.exists():
         raise SourceError(f"timestamps file not found: {path}")
-    try:
-        values = [float(line) for line in path.read_text(encoding="utf-8").split() if line]
-    except ValueError as exc:
-        raise SourceError(f"{path}: every line must be a time in seconds ({exc})") from None
+    text = read_text(path, SourceError, "timestamps file")
+    values: list[float] = []
+    lines: list[int] = []
+    for n, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            value = float(line)
+        except ValueError:
+            raise SourceError(f"{path} line {n}: not a time in seconds (one number per line)") from None
+        if not np.isfinite(value):
+            raise SourceError(f"{path} line {n}: a time must be a finite number of seconds, got {value}")
+        if values and value <= values[-1]:
+            raise SourceError(
+                f"{path} line {n}: {value:g} s is not after line {lines[-1]}'s {values[-1]:g} s "
+                "(times must increase from frame to frame)"
+            )
+        values.append(value)
+        lines.append(n)
     if len(values) != count:
         raise SourceError(f"{path} holds {len(values)} timestamps for {count} frames")
     return values
+
+
+# Depth cameras see from a few centimetres (D405) to about 20 m (D455 outdoors); a depth scale that puts
+# the scene's median depth outside this is a unit mix-up (millimetre files read as metres, or the reverse).
+SCENE_DEPTH_RANGE_M = (0.05, 20.0)
+_COMMON_DEPTH_SCALES = {
+    0.001: "millimetres", 0.0001: "0.1 mm units", 0.0002: "1/5000 m (TUM, Kinect v1 PNGs)", 1.0: "metres",
+}
+_SCALE_PROBE_FRAMES = 5
+
+
+def check_depth_scale(median_units: float, depth_scale: float, where: str) -> None:
+    """SourceError when the median depth (raw units) times `depth_scale` (m per unit) is no scene a depth
+    camera sees, naming a scale that would fit."""
+    low, high = SCENE_DEPTH_RANGE_M
+    median_m = median_units * depth_scale
+    if low <= median_m <= high:
+        return
+    fitting = [s for s in _COMMON_DEPTH_SCALES if low <= median_units * s <= high]
+    # the likeliest: the one putting the scene nearest the 1 m a survey is usually taken at
+    best = min(fitting, key=lambda s: abs(np.log(median_units * s)), default=None)
+    hint = "" if best is None else (
+        f" (at depth_scale: {best:g}, {_COMMON_DEPTH_SCALES[best]}, it is {median_units * best:.3g} m)"
+    )
+    raise SourceError(
+        f"{where}: depth_scale {depth_scale:g} m per unit puts the scene's median depth at {median_m:.3g} m, outside "
+        f"the {low:g}-{high:g} m a depth camera sees: the depth unit is probably mixed up{hint}"
+    )
 
 
 class FolderSource(Source):
@@ -425,6 +488,8 @@ class FolderSource(Source):
                 and not self.depth_to_color.translation.any()
             )
         )
+        if self.has_depth:
+            self._check_depth_scale(folder / CAMERA_FILE)
         if cam.timestamps is not None:
             self.timestamps = _read_timestamps(folder / cam.timestamps, len(self.pairs))
             timing = cam.timestamps
@@ -447,6 +512,16 @@ class FolderSource(Source):
         )
         if self.per_image:
             self.info["per_image_intrinsics"] = sorted(self.per_image)
+
+    def _check_depth_scale(self, where: Path) -> None:
+        """The depth scale against the first frames with depth (the module's SCENE_DEPTH_RANGE_M)."""
+        for _, depth_path in self.pairs[:_SCALE_PROBE_FRAMES]:
+            assert depth_path is not None
+            depth = _read_depth(depth_path)
+            valid = depth[depth > 0]
+            if valid.size:
+                check_depth_scale(float(np.median(valid)), self.depth_scale, f"{where} with {depth_path.name}")
+                return
 
     def _color_intrinsics(self, path: Path, stored: np.ndarray, steps: str) -> CameraIntrinsics:
         h, w = stored.shape[:2]

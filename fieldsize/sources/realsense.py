@@ -452,9 +452,11 @@ class RecordingSource(Source):
     def close(self) -> None:
         if self._sensors:
             # A non-real-time playback waits until its frames are taken, so stopping it mid-file would
-            # wait forever: let it drop frames instead, and take those already queued.
+            # wait forever: pause its reader, then take the frames already queued. (Switching it to real
+            # time instead still deadlocked the SDK's stop in 4 of 20 closes at random frames; pausing in
+            # none of 20: /tmp-free script in the closing note of issue 12.)
             try:
-                self._playback.set_real_time(True)
+                self._playback.pause()
                 while self._syncer.poll_for_frames():
                     pass
             except RuntimeError:
@@ -507,6 +509,7 @@ class RecordingSource(Source):
     def _play(self) -> Iterator[Frame]:
         assert self._builder is not None
         index = 0
+        last_s = 0.0
         self._color_frames = 0
         framesets = self._complete_framesets()
         while True:
@@ -515,6 +518,14 @@ class RecordingSource(Source):
                 if frameset is None:
                     break
                 frame = self._builder.build(frameset, index)
+                if index and frame.timestamp_s <= last_s:
+                    # Tracking and the camera-motion estimate divide by the time between frames; a clock
+                    # that repeats or runs back means a damaged file, which the SDK plays without a word.
+                    raise SourceError(
+                        f"frame {index}'s time {frame.timestamp_s:.6f} s is not after frame {index - 1}'s "
+                        f"{last_s:.6f} s (the recording's clock runs backwards)"
+                    )
+                last_s = frame.timestamp_s
             except (RuntimeError, SourceError) as exc:  # the SDK failed mid-file, or the playback stalled
                 raise SourceError(f"recording ended early after {index} frames: {self.path} ({exc})") from None
             if index == 0:

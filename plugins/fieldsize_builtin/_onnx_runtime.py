@@ -3,9 +3,12 @@ and errors that name the profile option at fault (`where`, e.g. "detector.option
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
-from fieldsize.errors import ConfigError
+import numpy as np
+
+from fieldsize.errors import ConfigError, ModelOutputError
 
 
 def available_providers() -> list[str]:
@@ -44,3 +47,20 @@ def model_input_size(shape: list[Any], requested: tuple[int, int] | None, where:
     if requested is None:
         raise ConfigError(f"{where}.input_size: the model's input size is dynamic ({shape}); set input_size")
     return requested
+
+
+def check_finite(output: np.ndarray, model: str | Path, where: str, what: str = "output") -> None:
+    """ModelOutputError naming the model when `output` holds NaN or infinite values: thresholds compare
+    False with NaN, so such a model would find nothing and say nothing (a broken export, or float16 overflow)."""
+    values = np.asarray(output)
+    if not np.issubdtype(values.dtype, np.floating):
+        return
+    finite = np.isfinite(values)
+    if finite.all():
+        return
+    nan = int(np.isnan(values).sum())
+    inf = values.size - int(finite.sum()) - nan
+    raise ModelOutputError(
+        f"{where}.model: {model} gave {nan} NaN and {inf} infinite values in its {what} (of {values.size}): "
+        "the model is broken (a bad export, or an overflow at its precision); no detection from it can be trusted"
+    )

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from fieldsize.errors import ConfigError
+from fieldsize_builtin._onnx_runtime import check_finite
 from fieldsize_builtin.detectors._onnx import (
     WHERE,
     Letterbox,
@@ -51,6 +52,7 @@ class OnnxYolo(OnnxDetector):
         return to_blob(image, bgr=False, unit_range=True, dtype=self.model.input_dtype), box
 
     def _decode(self, output: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        check_finite(output, self.config.model, WHERE)
         pred = output[0].astype(np.float32, copy=False)
         scores = pred[4:]
         class_id = scores.argmax(axis=0)

@@ -21,6 +21,7 @@ from pydantic import Field, field_validator
 
 from fieldsize.errors import ConfigError
 from fieldsize.types import Detections, Frame
+from fieldsize_builtin._onnx_runtime import check_finite
 from fieldsize_builtin.detectors._onnx import WHERE, Letterbox
 from fieldsize_builtin.detectors.onnx_yolo import OnnxYolo
 
@@ -84,6 +85,8 @@ class OnnxYoloSeg(OnnxYolo):
     def detect(self, frame: Frame) -> Detections:
         blob, box = self._preprocess(frame.color)
         outputs = self.model.run_all(blob)
+        for output, what in zip(outputs, ("first output", "second output")):
+            check_finite(output, self.config.model, WHERE, what)
         pred = outputs[self._pred_index][0].astype(np.float32, copy=False)
         protos = outputs[self._proto_index][0].astype(np.float32, copy=False)
         nc = self.num_classes

@@ -17,6 +17,7 @@ import numpy as np
 from pydantic import Field
 
 from fieldsize.errors import ConfigError
+from fieldsize_builtin._onnx_runtime import check_finite
 from fieldsize_builtin.detectors._onnx import (
     WHERE,
     Letterbox,
@@ -74,6 +75,7 @@ class OnnxYolox(OnnxDetector):
         return to_blob(image, bgr=bgr, unit_range=unit_range, dtype=self.model.input_dtype), box
 
     def _decode(self, output: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        check_finite(output, self.config.model, WHERE)
         pred = output[0].astype(np.float32, copy=False)
         centre = (pred[:, :2] + self._cells) * self._strides
         half = np.exp(pred[:, 2:4]) * self._strides / 2

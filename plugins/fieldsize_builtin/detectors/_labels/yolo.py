@@ -12,7 +12,6 @@ import re
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from fieldsize_builtin.detectors._labels.model import (
     ImageLabels,
@@ -23,6 +22,7 @@ from fieldsize_builtin.detectors._labels.model import (
     polygon_bounds,
     read_text,
 )
+from fieldsize.yaml_load import YamlProblem, loads
 
 NAMES_FILES = ("classes.txt", "data.yaml")
 _ID_AND_NAME = re.compile(r"^(\d+)\s+(\S.*)$")
@@ -81,10 +81,9 @@ def read_classes_txt(path: Path) -> list[str]:
 
 def read_data_yaml(path: Path) -> list[str]:
     try:
-        data = yaml.safe_load(read_text(path))
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        raise malformed(f"{path} line {mark.line + 1}" if mark else str(path), "not valid YAML") from None
+        data = loads(read_text(path))
+    except YamlProblem as exc:
+        raise malformed(f"{path} line {exc.line}" if exc.line else str(path), f"not valid YAML ({exc})") from None
     names = data.get("names") if isinstance(data, dict) else None
     if isinstance(names, list) and names:
         return [str(n) for n in names]
