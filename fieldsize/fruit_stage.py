@@ -13,8 +13,11 @@ A run of a single frame (a photo) sizes each of its fruit from its one sighting 
 is 1 there; the iou-3d tracker confirms every track of a single frame); a static scene (no camera motion)
 gives a still camera path.
 
-The periodic tables are spaced out so that making them costs at most MAX_TABLE_SHARE of a long survey's
-time (each one re-fuses every track so far, so it grows with the survey).
+A periodic table is due every `fusion.rewrite_every` frames, or MAX_TABLE_LAG_S seconds after the last
+one if that comes first (a slow survey's fruits.csv, which holds the last table, stays about a second
+behind its detections.csv, even after kill -9); either way the tables are spaced out so that making them
+costs at most MAX_TABLE_SHARE of a long survey's time (each one re-fuses every track so far, so it grows
+with the survey, and a long survey's tables come further apart).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from fieldsize.tracks import Track
 from fieldsize.types import FrameResult
 
 MAX_TABLE_SHARE = 0.1
+MAX_TABLE_LAG_S = 1.0
 
 
 class FruitStage:
@@ -45,7 +49,9 @@ class FruitStage:
         self.last_path: CameraPath | None = None
         self._final: FruitTable | None = None
         self._next_table = options.rewrite_every
+        self._earliest_table = 1  # the first frame count at which the time cost lets a table be made
         self._last_table = (0, time.perf_counter())  # frame count and time when the last table was made
+        self._table_clock: float | None = None  # when the last table was made, or the first frame came
 
     def track(self, result: FrameResult) -> FrameResult:
         """The frame with its detections' track ids, and the fruit table when one is due after it."""
@@ -54,15 +60,21 @@ class FruitStage:
         ids = self.tracker.update(result)
         self.frames += 1
         result = replace(result, detections=replace(result.detections, track_id=ids))
-        if self.frames < self._next_table:
-            return result
         started = time.perf_counter()
+        if self._table_clock is None:
+            self._table_clock = started
+        late = started - self._table_clock >= MAX_TABLE_LAG_S and self.frames >= self._earliest_table
+        if self.frames < self._next_table and not late:
+            return result
         table = self._table(self.tracker.tracks(), final=False)
         took = time.perf_counter() - started
         frames, since = self._last_table
         frames_per_second = (self.frames - frames) / max(started - since, 1e-9)
-        spacing = max(self.options.rewrite_every, int(took / MAX_TABLE_SHARE * frames_per_second))
-        self._next_table, self._last_table = self.frames + spacing, (self.frames, time.perf_counter())
+        budget = int(took / MAX_TABLE_SHARE * frames_per_second)  # frames that pay for this table's time
+        self._next_table = self.frames + max(self.options.rewrite_every, budget)
+        self._earliest_table = self.frames + max(1, budget)
+        self._last_table = (self.frames, time.perf_counter())
+        self._table_clock = self._last_table[1]
         return replace(result, fruits=table)
 
     def finish(self) -> FruitTable:

@@ -3,14 +3,17 @@ with time per stage."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from fieldsize.errors import SinkError
 from fieldsize.types import Flag, Frame, FrameResult
 
 if TYPE_CHECKING:
@@ -145,6 +148,41 @@ class Measuring:
         return FrameResult(frame, detections, samples, measurements, timings)
 
 
+class FrameWriteError(SinkError):
+    """A sink could not take a frame; the message names the frame. `kept`: every output but the failing
+    sink's file holds it (see write_frame)."""
+
+    def __init__(self, message: str, kept: bool = False) -> None:
+        super().__init__(message)
+        self.kept = kept
+
+
+def write_frame(sinks: Sequence[Sink], result: FrameResult) -> None:
+    """Hand one frame to every sink, so that all of them end at the same frame whatever fails.
+
+    A sink that fails to take a frame keeps none of it (a file is cut back to the frame before). The
+    sinks before it then give the frame back (`undo_last_write`: detections.csv is cut back, the manifest
+    uncounts it), and so does the failing one where it can, and FrameWriteError is raised. Only the
+    recording cannot give a frame back: once it holds the frame, the sinks after it take it all the same
+    (the manifest keeps counting a frame its file failed to record; the survey's end writes the file
+    again), and the error says `kept`."""
+    failure: SinkError | None = None
+    for k, sink in enumerate(sinks):
+        try:
+            sink.write(result)
+        except SinkError as exc:
+            if failure is None and all(hasattr(s, "undo_last_write") for s in sinks[:k]):
+                for taken in (sink, *reversed(sinks[:k])):
+                    undo = getattr(taken, "undo_last_write", None)
+                    if undo is not None:
+                        with contextlib.suppress(SinkError):  # one that cannot be cut back is closed now
+                            undo()
+                raise FrameWriteError(f"{exc}, at frame {result.frame.index}") from None
+            failure = failure or exc
+    if failure is not None:
+        raise FrameWriteError(f"{failure}, at frame {result.frame.index}", kept=True)
+
+
 def run(
     frames: Iterable[Frame],
     measuring: Measuring,
@@ -155,6 +193,7 @@ def run(
     on_frame: Callable[[FrameResult, SurveyStats], None] | None = None,
     max_frames: int | None = None,
     stats: SurveyStats | None = None,
+    interruptible: Callable[[], AbstractContextManager[Any]] = contextlib.nullcontext,
 ) -> SurveyStats:
     """Measure every frame and hand each result to every sink as soon as it is done.
 
@@ -163,6 +202,10 @@ def run(
     `fruit_stage` sets each detection's track id, and now and then the fruit table, before the sinks
     see the frame. The survey's end (the final fruit table, the sinks' `finish`) is not run here:
     fieldsize.survey_end.
+
+    `interruptible` makes the region where the loop waits for the next frame (fieldsize.signals): a signal
+    is raised there at once, and one noted while a frame was in flight is raised there, once every sink
+    has the frame.
     """
     stats = stats if stats is not None else SurveyStats()
     seen_source = dict(source_timings or {})
@@ -170,7 +213,8 @@ def run(
     iterator = iter(frames)
     while max_frames is None or stats.frames < max_frames:
         try:
-            frame = next(iterator)
+            with interruptible():
+                frame = next(iterator)
         except StopIteration:
             break
         finally:
@@ -187,8 +231,12 @@ def run(
             result = fruit_stage.track(result)
         t4 = time.perf_counter()
         timings["track"] = (t4 - t3) * 1e3
-        for sink in sinks:
-            sink.write(result)
+        try:
+            write_frame(sinks, result)
+        except FrameWriteError as exc:
+            if exc.kept:
+                stats.add(result)
+            raise
         timings["log"] = (time.perf_counter() - t4) * 1e3
         for stage, ms in timings.items():
             stats.stage_ms[stage] += ms

@@ -6,7 +6,9 @@ sizer, mass model, world frame), the fruit stage (tracker, fragment joining, fus
 only), and the survey's end (fieldsize.survey_end), which every sink sees however the survey ended.
 
 Everything is written while frames are measured; when anything fails (a truncated recording, a full
-disk, Ctrl-C) the outputs hold every finished frame and the manifest says how the run ended.
+disk, Ctrl-C, SIGTERM, SIGHUP) the outputs hold every finished frame, all of them the same frames, and
+the manifest says how the run ended. One survey at a time writes into a folder (fieldsize.run_lock), and
+never through a symbolic link.
 """
 
 from __future__ import annotations
@@ -14,19 +16,26 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from fieldsize import profile as profiles
+from fieldsize import run_lock
 from fieldsize.calibrate.gate import GateResult, check_gate, corrected_frames
 from fieldsize.depth_check import DepthCheck
 from fieldsize.errors import FieldsizeError, SinkError, SourceError
 from fieldsize.fruit_stage import FruitStage
 from fieldsize.pipeline import Measuring, SurveyStats, run
+from fieldsize.read_ahead import DEPTH as READ_AHEAD
+from fieldsize.read_ahead import ReadAhead
 from fieldsize.registration_check import RegistrationCheck
+from fieldsize.signals import Interrupted, SurveySignals, interrupt_status, signal_name
 from fieldsize.sinks import CsvSink, FruitsSink, ManifestWriter, RerunSink
+from fieldsize.sinks.manifest import describe_input
+from fieldsize.sinks.output_files import refuse_link, remove_pending, temp_pattern
 from fieldsize.sources import open_source
 from fieldsize.survey_end import end_survey
 from fieldsize.types import FrameResult
@@ -48,8 +57,10 @@ class SurveyOutputs:
 
 
 # What a survey (and `fieldsize review`, its review.rbl) writes into the run folder: the files that
-# replacing a run removes first, so that nothing of the earlier run is left beside the new one.
+# replacing a run removes first, so that nothing of the earlier run is left beside the new one; with the
+# temporary files a killed run may have left (RUN_TEMP_FILES: unique names, and those of older versions).
 RUN_FILES = ("manifest.json", "detections.csv", "fruits.csv", "recording.rrd", "review.rbl", ".manifest.json.tmp")
+RUN_TEMP_FILES = (temp_pattern("manifest.json"), temp_pattern("fruits.csv"), "fruits.csv.tmp")
 RUN_MARKERS = ("manifest.json", "detections.csv")  # a folder holding one of these holds a run
 
 
@@ -58,7 +69,10 @@ class RunExistsError(SinkError):
 
 
 def check_out_dir(out_dir: Path, overwrite: bool) -> None:
-    """Refuse a folder that holds an earlier run unless `overwrite`: a run is never replaced silently."""
+    """Refuse a folder that holds an earlier run unless `overwrite`: a run is never replaced silently;
+    and one where a file the run writes is a symbolic link (the writes would land outside the folder)."""
+    for name in (*RUN_FILES, run_lock.LOCK_NAME):
+        refuse_link(out_dir / name)
     found = next((name for name in RUN_MARKERS if (out_dir / name).exists()), None)
     if found is not None and not overwrite:
         raise RunExistsError(
@@ -67,9 +81,10 @@ def check_out_dir(out_dir: Path, overwrite: bool) -> None:
 
 
 def remove_run_files(out_dir: Path) -> None:
-    """Remove an earlier run's files (RUN_FILES only: anything else in the folder is the user's)."""
-    for name in RUN_FILES:
-        path = out_dir / name
+    """Remove an earlier run's files (RUN_FILES and RUN_TEMP_FILES only: anything else in the folder is
+    the user's)."""
+    temps = [path for pattern in RUN_TEMP_FILES for path in out_dir.glob(pattern)]
+    for path in [out_dir / name for name in RUN_FILES] + temps:
         try:
             path.unlink(missing_ok=True)
         except OSError as exc:
@@ -158,7 +173,7 @@ def end_quietly(sinks: list[Sink], stats: SurveyStats, status: str, fruit_stage:
 
 def failure_status(exc: BaseException) -> str:
     if isinstance(exc, KeyboardInterrupt):
-        return "interrupted"
+        return interrupt_status(exc)
     if isinstance(exc, FieldsizeError):
         return f"failed: {exc}"
     return f"failed: {type(exc).__name__}: {exc}"
@@ -175,12 +190,45 @@ def survey(
     on_warning: Callable[[str], None] | None = None,
     overrides: Sequence[str] = (),
     overwrite: bool = False,
+    handle_signals: bool | None = None,
+    read_ahead: int = READ_AHEAD,
 ) -> tuple[SurveyStats, SurveyOutputs]:
     """Run one survey. Raises FieldsizeError (after ending every output) when the run cannot finish.
 
     `overrides` are `PATH=VALUE` settings applied to the profile before it is validated (`--set`), recorded
     in the manifest as given. An `out_dir` holding a run is refused unless `overwrite`; with it, the
-    earlier run's files are removed once the input has opened."""
+    earlier run's files are removed once the input has opened. An `out_dir` another survey is writing
+    into is refused (fieldsize.run_lock).
+
+    `handle_signals`: SIGINT, SIGTERM and SIGHUP stop the survey between two frames, its end is written as
+    after Ctrl-C, and `Interrupted` (a KeyboardInterrupt naming the signal) is raised; a second signal exits
+    at once (fieldsize.signals). By default in the main thread (where Python delivers signals: the CLI),
+    with the previous handlers restored afterwards.
+
+    `read_ahead`: how many frames a background thread reads ahead of measuring (fieldsize.read_ahead); 0
+    reads each frame when the loop asks for it."""
+    if handle_signals is None:
+        handle_signals = threading.current_thread() is threading.main_thread()
+    with SurveySignals() if handle_signals else contextlib.nullcontext() as signals:
+        return _survey(input_spec, profile_name, out_dir, on_frame, on_start, max_frames, rerun, on_warning,
+                       overrides, overwrite, signals, read_ahead)
+
+
+def _survey(
+    input_spec: str,
+    profile_name: str,
+    out_dir: Path,
+    on_frame: Callable[[FrameResult, SurveyStats], None] | None,
+    on_start: Callable[[Source], None] | None,
+    max_frames: int | None,
+    rerun: bool | None,
+    on_warning: Callable[[str], None] | None,
+    overrides: Sequence[str],
+    overwrite: bool,
+    signals: SurveySignals | None,
+    read_ahead: int,
+) -> tuple[SurveyStats, SurveyOutputs]:
+    run_lock.check_free(out_dir)
     check_out_dir(out_dir, overwrite)
     prof, prof_path = profiles.load(profile_name, overrides)
     gate: GateResult | None = check_gate(prof.calibration, prof_path.parent) if prof.calibration else None
@@ -193,6 +241,7 @@ def survey(
     if tracker is not None:
         outputs.fruits_csv = out_dir / "fruits.csv"
     calibration = gate.calibration if gate else None
+    interruptible = signals.interruptible if signals is not None else contextlib.nullcontext
 
     def emit_warning(warning: str) -> None:
         outputs.warnings.append(warning)
@@ -210,12 +259,18 @@ def survey(
     measuring = Measuring(detector, sampler, sizer, prof.mass, world, depth_check)
     fruit_stage = FruitStage(tracker, prof.fusion, world=world is not None) if tracker is not None else None
     stats = SurveyStats()
-    with made_out_dir(out_dir), open_source(input_spec) as source:
+    with made_out_dir(out_dir), run_lock.hold(out_dir, emit_warning) as lock, open_source(input_spec) as source:
+        if signals is not None:
+            signals.on_exit_now(lambda signum: lock.release())
+            signals.on_exit_now(lambda signum: remove_pending())
+        check_out_dir(out_dir, overwrite)  # again, now that the folder is this survey's: a run may have ended in it
         measuring = check_depth_input(measuring, source, input_spec, emit_warning)
         if overwrite:
             remove_run_files(out_dir)
         if on_start is not None:
             on_start(source)
+        with interruptible():
+            input_info = describe_input(input_spec)  # a large input takes a while to hash
         with contextlib.ExitStack() as stack:
             manifest = stack.enter_context(
                 ManifestWriter(
@@ -233,8 +288,12 @@ def survey(
                     },
                     input_path=input_spec,
                     source_info=source.info,
+                    input_info=input_info,
                 )
             )
+            if signals is not None:
+                guard = signals
+                guard.on_exit_now(lambda signum: manifest.stopped_at_once(_stopped_at_once(guard, signum)))
             manifest.update(profile_overrides=list(overrides))
             if gate:
                 manifest.update(calibration=gate.manifest_entry())
@@ -242,22 +301,30 @@ def survey(
             if outputs.fruits_csv is not None:
                 sinks.append(stack.enter_context(FruitsSink(outputs.fruits_csv, world_columns=world is not None)))
             if outputs.recording is not None:
-                sinks.append(stack.enter_context(
-                    RerunSink(outputs.recording, jpeg_quality=prof.recording.jpeg_quality, log_depth=prof.recording.depth)
-                ))
-            sinks.append(manifest)
+                sinks.append(stack.enter_context(RerunSink.from_options(outputs.recording, prof.recording)))
+            sinks.append(manifest)  # last: the manifest counts the frames every other sink holds
             registration = RegistrationCheck(getattr(source, "raw_depth", None), emit_warning, stats=stats)
             try:
                 frames = corrected_frames(source, calibration.depth_correction if calibration else None)
                 frames = registration.watch(frames)
-                run(frames, measuring, sinks, fruit_stage, source_timings=source.timings_ms, on_frame=on_frame,
-                    max_frames=max_frames, stats=stats)
+                with ReadAhead(frames, read_ahead) if read_ahead else contextlib.nullcontext(frames) as ahead:
+                    run(ahead, measuring, sinks, fruit_stage, source_timings=source.timings_ms, on_frame=on_frame,
+                        max_frames=max_frames, stats=stats, interruptible=interruptible)
                 registration.finish()
                 check_measured(stats, input_spec, getattr(source, "has_depth", True))
             except BaseException as exc:
                 end_quietly(sinks, stats, failure_status(exc), fruit_stage)
+                if signals is not None:
+                    signals.end_written()
                 if not isinstance(exc, FieldsizeError) or stats.frames == 0 or isinstance(exc, EmptyInputError):
                     raise
                 raise type(exc)(f"{exc} ({stats.frames} frames measured before it are in {out_dir})") from exc
             end_survey(sinks, stats, "complete", fruit_stage)
+            if signals is not None:
+                signals.end_written()
     return stats, outputs
+
+
+def _stopped_at_once(signals: SurveySignals, signum: int) -> str:
+    first = Interrupted(signals.first if signals.first is not None else signum).status
+    return f"{first}, then stopped at once by a second {signal_name(signum)} before the survey's end was written"

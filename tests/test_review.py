@@ -136,7 +136,7 @@ def test_native_viewer_gets_the_recording_and_the_saved_blueprint(
     shutil.copytree(run_dir, run)
     calls: list[list[str]] = []
     monkeypatch.setenv("DISPLAY", ":99")
-    monkeypatch.setattr(viewer_module.subprocess, "call", lambda argv: calls.append(argv) or 0)
+    monkeypatch.setattr(viewer_module, "run_viewer", lambda argv, env: calls.append(argv) or 0)
     result = runner.invoke(app, ["review", str(run / "recording.rrd")])
     assert result.exit_code == 0, result.output
     assert calls == [[str(viewer_binary()), str(run / "recording.rrd"), str(run / "review.rbl")]]

@@ -12,7 +12,7 @@ import typer
 from typer.core import TyperOption
 
 from fieldsize import __version__
-from fieldsize.cli import bench, calibrate, export, plugins, profiles, record, review, survey, synth
+from fieldsize.cli import bench, calibrate, export, fuse, plugins, profiles, record, review, survey, synth
 
 
 def _flags_without_type() -> None:
@@ -49,6 +49,7 @@ app.command("synth")(synth.synth_command)
 app.command("record")(record.record_command)
 app.command("export")(export.export_command)
 app.command("review")(review.review_command)
+app.command("fuse")(fuse.fuse_command)
 app.add_typer(plugins.app, name="plugins")
 app.add_typer(profiles.app, name="profiles")
 app.add_typer(bench.app, name="bench")

@@ -18,12 +18,26 @@ console = Console(highlight=False)
 
 
 def fail(message: str, code: int = 1) -> typer.Exit:
-    err_console.print(f"[bold red]error:[/] {message}", markup=True, emoji=False)
+    from rich.text import Text
+
+    # The message is printed as it is: a path or an extra like fieldsize[cluster] is no markup.
+    err_console.print(Text.assemble(("error:", "bold red"), " ", message), emoji=False)
     return typer.Exit(code)
 
 
+def exit_on_next_signal() -> None:
+    """The process is going down after a signal: another one ends it at once, even in a library's C code
+    (the interpreter's shutdown can wait on one's threads)."""
+    import signal
+
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_DFL)
+
+
 def handle_errors(func: F) -> F:
-    """Print a FieldsizeError as `error: <message>` and exit 1; Ctrl-C exits 130 with a short note."""
+    """Print a FieldsizeError as `error: <message>` and exit 1; an interrupt exits 128 + the signal's number
+    (Ctrl-C 130, SIGTERM 143, SIGHUP 129: fieldsize.signals) with a short note."""
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
@@ -31,8 +45,13 @@ def handle_errors(func: F) -> F:
             return func(*args, **kwargs)
         except FieldsizeError as exc:
             raise fail(str(exc).replace("\n", " ")) from None
-        except KeyboardInterrupt:
-            err_console.print("interrupted: everything measured so far has been written", emoji=False)
-            raise typer.Exit(130) from None
+        except KeyboardInterrupt as exc:
+            by = ""
+            if getattr(exc, "signum", None) is not None:  # fieldsize.signals.Interrupted: a signal from outside
+                by = f" by {exc}"
+                exit_on_next_signal()
+            err_console.print(f"interrupted{by}: everything measured so far has been written",
+                              emoji=False, markup=False)
+            raise typer.Exit(getattr(exc, "exit_code", 130)) from None
 
     return wrapper  # type: ignore[return-value]

@@ -28,7 +28,9 @@ def review_command(
 ) -> None:
     """Review a survey run: its recording in the Rerun viewer, laid out by RUN/review.rbl (written each time).
 
-    --summary exits 2 when the recording and the CSVs disagree."""
+    --summary exits 2 when the recording and the CSVs disagree, and 1 when the run cannot be checked (a
+    missing or corrupt detections.csv, fruits.csv or manifest.json, each named). A killed run is compared
+    over the frames its recording holds whole, and said to be killed at its last frame."""
     from fieldsize.review import (
         application_id,
         format_summary,
@@ -39,6 +41,7 @@ def review_command(
         serve_web,
         summarize,
     )
+    from fieldsize.review.viewer import Stopped, stop_on_signals
 
     folder = open_run(run)
     if summary or as_json:
@@ -46,15 +49,21 @@ def review_command(
         typer.echo(json.dumps(result.to_dict(), indent=2) if as_json else format_summary(result))
         if result.disagreements:
             raise typer.Exit(2)
+        if not result.checkable:
+            raise typer.Exit(1)
         return
     if not web and not has_display():
         raise fail(NO_DISPLAY)
     blueprint = save_review_blueprint(folder.blueprint, application_id(folder.recording))
-    try:
-        if web:
-            serve_web(folder.recording, blueprint, port=port, seconds=seconds, on_ready=_announce)
-            return
-        code = open_native(folder.recording, blueprint)
+    try:  # SIGTERM and SIGHUP stop the viewer as Ctrl-C does: it never outlives this process
+        with stop_on_signals():
+            if web:
+                serve_web(folder.recording, blueprint, port=port, seconds=seconds, on_ready=_announce)
+                return
+            code = open_native(folder.recording, blueprint)
+    except Stopped as stopped:
+        console.print(f"stopped ({stopped})")
+        return
     except KeyboardInterrupt:  # the viewer got the Ctrl-C too; nothing of the run's is at stake
         console.print("stopped")
         return

@@ -2,6 +2,7 @@
 
 A failed write truncates the file back to the end of the last complete frame, so whatever stopped the
 run (a full disk, Ctrl-C, a crash in a later frame) the file is a valid CSV of every finished frame.
+The file is never opened through a symbolic link (fieldsize.sinks.output_files).
 Non-finite numbers are written as empty cells.
 """
 
@@ -13,11 +14,12 @@ import math
 import os
 from pathlib import Path
 from types import TracebackType
-from typing import IO, TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fieldsize.errors import SinkError, SourceError
+from fieldsize.sinks.output_files import open_output, write_all
 from fieldsize.types import Flag, FrameResult
 
 if TYPE_CHECKING:
@@ -101,62 +103,76 @@ def _csv_text(rows: list[list[str]]) -> str:
 class CsvSink:
     """Writes detections.csv as frames arrive. Opens (and writes the header) on construction.
 
-    Each frame's rows go out in one write followed by a flush, so an interrupt never leaves part of a frame.
-    `world_columns`: the survey has a world stage, so the world position columns are written.
+    Each frame's rows go out in one write straight to the file (no buffer in the process), so an interrupt
+    never leaves part of a frame, and a killed process leaves every frame written. The file is opened
+    without following a symbolic link. `undo_last_write` cuts the last frame off again (another sink could
+    not take it). `world_columns`: the survey has a world stage, so the world position columns are written.
     """
 
     def __init__(self, path: str | Path, world_columns: bool = False) -> None:
         self.path = Path(path)
         self.world_columns = world_columns
         self.rows_written = 0
-        self._good_size = 0
-        self._file: IO[str] | None = None
-        try:
-            self._file = open(self.path, "w", newline="", encoding="utf-8")
-        except OSError as exc:
-            raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self._good_size = 0  # the file's size at the end of the last complete frame
+        self._last_frame = (0, 0)  # (size before, rows) of the last frame written
+        self._fd: int | None = open_output(self.path, append=True)
         self._append(_csv_text([list(COLUMNS) + (list(WORLD_COLUMNS) if world_columns else [])]))
 
     def write(self, result: FrameResult) -> None:
-        if self._file is None:
+        if self._fd is None:
             raise SinkError(f"cannot write {self.path}: the CSV sink is closed")
         rows = frame_rows(result, self.world_columns)
+        self._last_frame = (self._good_size, len(rows))
         if rows:
             self._append(_csv_text(rows))
             self.rows_written += len(rows)
 
-    def _append(self, text: str) -> None:
-        """Write and flush; on failure cut the file back to the last complete frame and raise SinkError."""
-        assert self._file is not None
+    def undo_last_write(self) -> None:
+        """Cut the file back to before the last frame written (a write failure cut it back already)."""
+        size, rows = self._last_frame
+        self._last_frame = (self._good_size, 0)
+        if self._fd is None or size == self._good_size:
+            return
         try:
-            self._file.write(text)
-            self._file.flush()
-            self._good_size = os.fstat(self._file.fileno()).st_size
+            os.ftruncate(self._fd, size)
         except OSError as exc:
             self._abandon()
             raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self._good_size = size
+        self.rows_written -= rows
+
+    def _append(self, text: str) -> None:
+        """Write; on failure cut the file back to the last complete frame and raise SinkError."""
+        assert self._fd is not None
+        data = text.encode("utf-8")
+        try:
+            write_all(self._fd, data)
+        except OSError as exc:
+            self._abandon()
+            raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
+        self._good_size += len(data)
 
     def _abandon(self) -> None:
-        file, self._file = self._file, None
-        if file is None:
+        fd, self._fd = self._fd, None
+        if fd is None:
             return
         try:
-            file.close()
-        except OSError:
-            pass  # the buffered tail that failed to write is what the truncation below removes
-        try:
-            os.truncate(self.path, self._good_size)
+            os.ftruncate(fd, self._good_size)
         except OSError:
             pass  # nothing more can be done for a file that cannot be written at all
+        try:
+            os.close(fd)
+        except OSError:
+            pass
 
     def finish(self, end: SurveyEnd) -> None:
         self.close()
 
     def close(self) -> None:
-        file, self._file = self._file, None
-        if file is not None:
+        fd, self._fd = self._fd, None
+        if fd is not None:
             try:
-                file.close()
+                os.close(fd)
             except OSError as exc:
                 raise SinkError(f"cannot write {self.path}: {exc.strerror or exc}") from None
 
@@ -184,7 +200,9 @@ def read_detections_csv(path: str | Path) -> list[dict[str, Any]]:
             world = [c for c in names if c in WORLD_COLUMNS]
             older = [c for c in COLUMNS if c != "track_id"]  # files written before tracking
             if base not in (list(COLUMNS), older) or world not in ([], list(WORLD_COLUMNS)) or names[: len(base)] != base:
-                raise SourceError(f"{path}: not a fieldsize detections CSV (header {reader.fieldnames})")
+                missing = [c for c in older if c not in names]
+                what = f"it lacks columns {', '.join(missing)}" if missing and len(missing) < len(older) else "its header is not that of one"
+                raise SourceError(f"{path}: not a fieldsize detections CSV ({what})")
             rows = []
             for line, raw in enumerate(reader, start=2):
                 try:

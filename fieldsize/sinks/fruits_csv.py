@@ -2,8 +2,9 @@
 survey; and its reader, for export, review and the benchmarks.
 
 The file is replaced whenever the fruit stage hands over a new fruit table (every `rewrite_every` frames
-or so) and when the survey ends (a temporary file, fsync, os.replace), so an interrupt leaves a complete
-CSV of the fruit found until the last table.
+or so, and at least every second or so while the table is quick to make) and when the survey ends (a
+temporary file of its own, fsync, os.replace: fieldsize.sinks.output_files), so an interrupt, even
+kill -9, leaves a complete CSV of the fruit found until the last table.
 """
 
 from __future__ import annotations
@@ -11,13 +12,13 @@ from __future__ import annotations
 import csv
 import io
 import math
-import os
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
-from fieldsize.errors import SinkError, SourceError
+from fieldsize.errors import SourceError
 from fieldsize.fruit_table import Fruit, FruitTable
+from fieldsize.sinks.output_files import refuse_link, replace_atomically
 
 if TYPE_CHECKING:
     from fieldsize.survey_end import SurveyEnd
@@ -51,15 +52,7 @@ def write_fruits_csv(path: Path, fruits: tuple[Fruit, ...] | list[Fruit], world_
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(COLUMNS + (WORLD_COLUMNS if world_columns else ()))
     writer.writerows(fruit_row(f, world_columns) for f in fruits)
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        with open(tmp, "w", newline="", encoding="utf-8") as file:
-            file.write(buffer.getvalue())
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise SinkError(f"cannot write {path}: {exc.strerror or exc}") from None
+    replace_atomically(path, buffer.getvalue().encode("utf-8"))
 
 
 class FruitsSink:
@@ -72,11 +65,16 @@ class FruitsSink:
         self.path = Path(path)
         self.world_columns = world_columns
         self.table: FruitTable | None = None  # the last table written
+        refuse_link(self.path)
         write_fruits_csv(self.path, [], world_columns)
 
     def write(self, result: FrameResult) -> None:
         if result.fruits is not None:
             self._write(result.fruits)
+
+    def undo_last_write(self) -> None:
+        """Nothing to give back: a fruit table holds the tracks up to its frame, and the final table (made
+        from every frame the fruit stage saw) is written over it at the survey's end."""
 
     def finish(self, end: SurveyEnd) -> None:
         if end.fruits is not None:

@@ -1,8 +1,10 @@
 """DIR/manifest.json: how a run was made (profile, plugins, input, software) and how it ended.
 
-Written when the run starts (status `running`), every `rewrite_every` frames and at the end, each
-time atomically (a temporary file, fsync, os.replace), so the file is always complete JSON that
-describes at least the run's start. Status: running, complete, interrupted, or `failed: <message>`.
+Written when the run starts (status `running`), every `rewrite_every` frames or `rewrite_after_s`
+seconds, whichever comes first (so that after kill -9 it lags the outputs by at most a second of
+frames), and at the end, each time atomically (a temporary file of its own, fsync, os.replace), so the
+file is always complete JSON that describes at least the run's start. Status: running, complete,
+interrupted (`interrupted (SIGTERM)` when a signal stopped it: fieldsize.signals), or `failed: <message>`.
 """
 
 from __future__ import annotations
@@ -10,8 +12,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import platform
+import time
 from datetime import datetime, timezone
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -22,6 +24,8 @@ import numpy as np
 
 import fieldsize
 from fieldsize.errors import FieldsizeError, SinkError
+from fieldsize.signals import interrupt_status
+from fieldsize.sinks.output_files import refuse_link, replace_atomically
 from fieldsize.types import FrameResult
 
 if TYPE_CHECKING:
@@ -121,24 +125,14 @@ def jsonable(value: Any) -> Any:
 
 
 def write_json_atomically(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=2, allow_nan=False)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass  # the directory itself is unwritable; the error below says so
-        raise SinkError(f"cannot write {path}: {exc.strerror or exc}") from None
+    """`data` as JSON in `path`, replaced whole (a temporary file of its own, fsync, rename)."""
+    replace_atomically(path, (json.dumps(data, indent=2, allow_nan=False) + "\n").encode("utf-8"))
 
 
 class ManifestWriter:
-    """A sink: counts frames and detections, rewrites the manifest every `rewrite_every` frames."""
+    """A sink: counts frames and detections, rewrites the manifest every `rewrite_every` frames or
+    `rewrite_after_s` seconds, whichever comes first. `input_info` is describe_input's record of the input,
+    when the caller has made it already."""
 
     def __init__(
         self,
@@ -150,10 +144,15 @@ class ManifestWriter:
         source_info: dict[str, Any] | None = None,
         profile_path: str | None = None,
         rewrite_every: int = 30,
+        rewrite_after_s: float = 1.0,
+        input_info: dict[str, Any] | None = None,
     ) -> None:
         self.path = Path(path)
         self.rewrite_every = max(1, int(rewrite_every))
+        self.rewrite_after_s = rewrite_after_s
         self.finished = False
+        self._saved_at = time.monotonic()
+        self._last_write: int | None = None  # detections of the last frame counted, until undone
         self.data: dict[str, Any] = {
             "status": "running",
             "start_time": utc_now(),
@@ -161,7 +160,7 @@ class ManifestWriter:
             "updated_time": None,
             "frames": 0,
             "detections": 0,
-            "input": describe_input(input_path),
+            "input": input_info if input_info is not None else describe_input(input_path),
             "source": jsonable(source_info or {}),
             "profile_path": profile_path,
             "profile": jsonable(profile),
@@ -169,13 +168,25 @@ class ManifestWriter:
             "software": software_versions(),
             "stats": None,
         }
+        refuse_link(self.path)
         self.save()
 
     def write(self, result: FrameResult) -> None:
+        """Count the frame; rewrite the file when due. A failed rewrite raises SinkError with the frame
+        counted (the survey's end writes it again, or says why it cannot)."""
         self.data["frames"] += 1
         self.data["detections"] += len(result)
-        if self.data["frames"] % self.rewrite_every == 0:
+        self._last_write = len(result)
+        if self.data["frames"] % self.rewrite_every == 0 or time.monotonic() - self._saved_at >= self.rewrite_after_s:
             self.save()
+
+    def undo_last_write(self) -> None:
+        """Uncount the last frame written (another sink could not take it)."""
+        detections = self._last_write
+        if detections is not None:
+            self.data["frames"] -= 1
+            self.data["detections"] -= detections
+            self._last_write = None
 
     def update(self, **fields: Any) -> None:
         """Add or replace top-level fields (e.g. outputs), written with the next save."""
@@ -184,6 +195,14 @@ class ManifestWriter:
     def save(self) -> None:
         self.data["updated_time"] = utc_now()
         write_json_atomically(self.path, self.data)
+        self._saved_at = time.monotonic()
+
+    def stopped_at_once(self, status: str) -> None:
+        """Record a status while the process exits at once (a second signal), ending nothing else."""
+        if not self.finished:
+            self.data["status"] = " ".join(status.split())
+            self.data["end_time"] = utc_now()
+            self.save()
 
     def finish(self, end: SurveyEnd) -> None:
         """Record the survey's end: its status, end time and statistics. May be called again."""
@@ -210,7 +229,7 @@ class ManifestWriter:
             self.end("complete")
             return
         if isinstance(exc, KeyboardInterrupt):
-            status = "interrupted"
+            status = interrupt_status(exc)
         elif isinstance(exc, FieldsizeError):
             status = f"failed: {exc}"
         else:

@@ -3,16 +3,23 @@
 `rr.chunk.RrdReader(path).stream()` -> filter/drop -> `.collect()` (a ChunkStore) -> `.reader(index=...,
 contents=...)` (a datafusion DataFrame) -> `.to_arrow_table()`. `index=None` gives the static data.
 A run that was interrupted leaves a file without Rerun's footer; it still reads (whole-file scan)
-and the summary says `finalized: False`.
+and the summary says `finalized: False`. A run that was killed (kill -9, power loss) may also end in a
+message cut short, which Rerun's reader refuses whole: then the complete messages before it are read
+(`complete_messages`), and the summary says how many bytes were left out (`cut_bytes`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import struct
+import tempfile
 import warnings
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
@@ -33,7 +40,8 @@ from fieldsize.sinks.rerun_sink import (
     WIDTH_SERIES,
 )
 
-IMAGE_PAYLOADS = ["EncodedImage:blob", "DepthImage:buffer"]
+T = TypeVar("T")
+IMAGE_PAYLOADS = ["EncodedImage:blob", "DepthImage:buffer", "EncodedDepthImage:blob"]
 WORLD_FIELDS = ("world_x_mm", "world_y_mm", "world_z_mm")  # empty lists in a survey without a mount
 PER_BOX = ("height_mm", "width_mm", "depth_mm", "confidence", "flags", "track_id", *WORLD_FIELDS)
 FRUIT_FIELDS = (
@@ -50,6 +58,66 @@ class RecordedFrame:
     depth_meter: float | None  # raw units per metre
     boxes_xyxy: np.ndarray  # (N, 4)
     labels: list[str]
+
+
+# Rerun 0.41's file framing: a 12-byte stream header (b"RRF2", version, options), then messages, each a
+# little-endian u64 kind and u64 payload length followed by the payload.
+STREAM_HEADER = 12
+MESSAGE_HEADER = struct.Struct("<QQ")
+
+
+def complete_length(path: Path) -> int | None:
+    """Bytes of `path` up to the end of its last complete message; None when the file does not start
+    as an RRD stream (nothing to salvage by cutting it)."""
+    with open(path, "rb") as f:
+        if f.read(4) != b"RRF2":
+            return None
+        size = os.fstat(f.fileno()).st_size
+        offset = STREAM_HEADER
+        while offset + MESSAGE_HEADER.size <= size:
+            f.seek(offset)
+            _, length = MESSAGE_HEADER.unpack(f.read(MESSAGE_HEADER.size))
+            end = offset + MESSAGE_HEADER.size + length
+            if end > size:
+                break
+            offset = end
+        return offset
+
+
+@contextlib.contextmanager
+def complete_messages(path: Path) -> Iterator[tuple[Path, int] | None]:
+    """A temporary copy of the complete messages of a recording whose last message was cut short, and the
+    bytes left out (the recording itself is never changed); None when there is nothing to salvage."""
+    keep = complete_length(path)
+    size = path.stat().st_size
+    if keep is None or keep >= size or keep <= STREAM_HEADER:
+        yield None
+        return
+    with tempfile.TemporaryDirectory(prefix="fieldsize-rrd-") as tmp:
+        copy = Path(tmp) / path.name
+        with open(path, "rb") as src, open(copy, "wb") as dst:
+            left = keep
+            while left > 0 and (chunk := src.read(min(left, 1 << 20))):
+                dst.write(chunk)
+                left -= len(chunk)
+        yield copy, size - keep
+
+
+def salvaged(read: Callable[[Path], T], path: Path) -> tuple[T, int]:
+    """`read(path)` and 0; when Rerun refuses the file because its last message was cut (a killed writer),
+    `read` of its complete messages instead, and the bytes left out. The first error stands when that
+    does not read either."""
+    try:
+        return read(path), 0
+    except SourceError as first:
+        error = first
+    try:
+        with complete_messages(path) as salvage:
+            if salvage is not None:
+                return read(salvage[0]), salvage[1]
+    except (OSError, SourceError):
+        pass
+    raise error
 
 
 def _column(name: str, component: str) -> str:
@@ -106,14 +174,22 @@ def _camera(static: dict[str, Any]) -> dict[str, Any] | None:
 def read_rrd_summary(path: str | Path) -> dict[str, Any]:
     """What a recording holds, without decoding images.
 
-    frames: distinct `frame` indices with a colour image; detections_per_frame aligned with
+    frames: distinct `frame` indices with a colour image or boxes; detections_per_frame aligned with
     frame_indices (box counts); camera from the static Pinhole; calibration the static JSON;
     mean_height_mm / mean_width_mm per frame index (frames with a size only); per_detection: every
     box's logged height_mm, width_mm, depth_mm, confidence, flags, track_id in frame order (track_id is
-    missing from recordings made before it was logged); fruits: the static fused fruit table as
-    {field: list} (FRUIT_FIELDS), or None when the survey logged none (no tracker, or interrupted).
+    missing from recordings made before it was logged) and its `frame`; fruits: the static fused fruit
+    table as {field: list} (FRUIT_FIELDS), or None when the survey logged none (no tracker, or
+    interrupted); cut_bytes: bytes of a last message cut short that were left out (a killed survey).
     """
     path = Path(path)
+    if not path.is_file():
+        raise SourceError(f"recording not found: {path}")
+    summary, cut = salvaged(_read_summary, path)
+    return {**summary, "path": str(path), "cut_bytes": cut}
+
+
+def _read_summary(path: Path) -> dict[str, Any]:
     reader = _reader(path)
     try:
         store = reader.stream().drop(components=IMAGE_PAYLOADS).collect()
@@ -128,15 +204,21 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
 
     frame_indices: list[int] = []
     boxes_per_frame: list[int] = []
-    per_detection: dict[str, list[Any]] = {name: [] for name in PER_BOX}
+    per_detection: dict[str, list[Any]] = {name: [] for name in (*PER_BOX, "frame")}
     means: dict[str, dict[int, float]] = {"height_mm": {}, "width_mm": {}}
+    last_color = last_boxes = -1
     for row in rows:
         index = int(row["frame"])
-        if row.get(_column(COLOR, "EncodedImage:media_type")) is not None:
+        color = row.get(_column(COLOR, "EncodedImage:media_type")) is not None
+        boxes = row.get(_column(DETECTIONS, "Boxes2D:half_sizes"))
+        if color or boxes is not None:  # boxes are logged on every frame, images perhaps not
             frame_indices.append(index)
-            boxes_per_frame.append(len(row.get(_column(DETECTIONS, "Boxes2D:half_sizes")) or []))
+            boxes_per_frame.append(len(boxes or []))
+        last_color = index if color else last_color
+        last_boxes = index if boxes is not None else last_boxes
         for name in PER_BOX:
             per_detection[name].extend(row.get(_column(DETECTIONS, name)) or [])
+        per_detection["frame"].extend([index] * len(row.get(_column(DETECTIONS, "height_mm")) or []))
         for key, entity in (("height_mm", HEIGHT_SERIES), ("width_mm", WIDTH_SERIES)):
             value = row.get(_column(entity, "Scalars:scalars"))
             if value:
@@ -148,6 +230,9 @@ def read_rrd_summary(path: str | Path) -> dict[str, Any]:
         "finalized": finalized,
         "frames": len(frame_indices),
         "frame_indices": frame_indices,
+        # the last frame both its image and its boxes reached the file by (a killed survey's last chunks
+        # may hold one and not the other)
+        "whole_up_to": min(last_color, last_boxes) if frame_indices else -1,
         "detections_per_frame": boxes_per_frame,
         "detections": int(sum(boxes_per_frame)),
         "camera": _camera(static),
@@ -168,6 +253,10 @@ def _fruits(static: dict[str, Any]) -> dict[str, list[Any]] | None:
 def read_frame(path: str | Path, index: int) -> RecordedFrame:
     """One frame's colour, raw depth and boxes, decoded. Only the chunks holding that frame are kept."""
     path = Path(path)
+    return salvaged(lambda readable: _read_frame(readable, index), path)[0]
+
+
+def _read_frame(path: Path, index: int) -> RecordedFrame:
     try:
         stream = _reader(path).stream().filter(content=[f"/{COLOR}", f"/{DEPTH}", f"/{DETECTIONS}"], is_static=False)
         chunks = [chunk for chunk in stream if _holds_frame(chunk, index)]
@@ -177,13 +266,19 @@ def read_frame(path: str | Path, index: int) -> RecordedFrame:
         raise _fail(path, exc) from None
     if table is None or table.num_rows == 0:
         raise SourceError(f"{path}: no frame {index} in the recording")
-    payloads = [_column(COLOR, "EncodedImage:blob"), _column(DEPTH, "DepthImage:buffer")]
+    payloads = [_column(COLOR, "EncodedImage:blob"), _column(DEPTH, "DepthImage:buffer"),
+                _column(DEPTH, "EncodedDepthImage:blob")]
     row = table.drop_columns([name for name in payloads if name in table.column_names]).to_pylist()[0]
+    raw = _decode_depth(_payload(table, _column(DEPTH, "DepthImage:buffer")), row.get(_column(DEPTH, "DepthImage:format")))
+    encoded = _payload(table, _column(DEPTH, "EncodedDepthImage:blob"))  # a 16-bit PNG of the raw units
+    meter = row.get(_column(DEPTH, "DepthImage:meter")) or row.get(_column(DEPTH, "EncodedDepthImage:meter"))
     return RecordedFrame(
         index=int(index),
+        # A compact recording holds colour and depth on some frames only (recording.color_every, depth_every):
+        # on the others they are None.
         color=_decode_color(_payload(table, _column(COLOR, "EncodedImage:blob"))),
-        depth=_decode_depth(_payload(table, _column(DEPTH, "DepthImage:buffer")), row.get(_column(DEPTH, "DepthImage:format"))),
-        depth_meter=(row.get(_column(DEPTH, "DepthImage:meter")) or [None])[0],
+        depth=raw if raw is not None or encoded is None else cv2.imdecode(encoded, cv2.IMREAD_UNCHANGED),
+        depth_meter=(meter or [None])[0],
         boxes_xyxy=_boxes_xyxy(row),
         labels=list(row.get(_column(DETECTIONS, "Boxes2D:labels")) or []),
     )
