@@ -27,3 +27,18 @@ def test_importing_the_cli_loads_no_heavy_module():
 def test_the_default_profile_name_needs_no_heavy_module():
     modules = imported_modules("from fieldsize.profile_files import DEFAULT_PROFILE, available; available()")
     assert not [m for m in modules if m.split(".")[0] in HEAVY + ("numpy", "pydantic", "yaml")]
+
+
+def test_a_missing_input_is_told_before_the_survey_stack_is_imported(tmp_path):
+    code = (
+        "import sys\n"
+        "from typer.testing import CliRunner\n"
+        "from fieldsize.cli.app import app\n"
+        f"result = CliRunner().invoke(app, ['survey', {str(tmp_path / 'nosuch.db3')!r}])\n"
+        "assert result.exit_code == 1 and 'input not found' in result.output, result.output\n"
+    )
+    modules = imported_modules(code)
+    assert "fieldsize.sources.resolve" in modules
+    loaded = sorted(m for m in modules if m.split(".")[0] in ("scipy", "rerun", "pyrealsense2", "onnxruntime")
+                    or m in ("fieldsize.survey", "fieldsize.fusion"))
+    assert not loaded, f"surveying a missing input loads {loaded}"

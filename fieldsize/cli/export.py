@@ -1,4 +1,5 @@
-"""`fieldsize export`: size distributions of one or many survey runs as CSV, JSON and a PNG histogram."""
+"""`fieldsize export`: size distributions of one or many survey runs (or batch folders of runs) as CSV, JSON and a PNG
+histogram."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ def parse_bands(text: str | None) -> list[float] | None:
 
 @handle_errors
 def export_command(
-    runs: Annotated[list[Path], typer.Argument(metavar="RUN", help="Survey run folders (each with fruits.csv, or detections.csv: one fruit per trusted detection).")],
+    runs: Annotated[list[Path], typer.Argument(metavar="RUN", help="Survey run folders (each with fruits.csv, or detections.csv: one fruit per trusted detection), or batch folders (with batch.json: each of its runs).")],
     out: Annotated[Path, typer.Option("--out", "-o", help="FILE.csv, .json, .png or .svg: the one file written, in the format of its suffix (see --also).")],
     bands: Annotated[str | None, typer.Option("--bands", help="Class bounds, e.g. 40,50,60,70,80 (overrides --scheme).")] = None,
     axis: Annotated[str | None, typer.Option("--axis", help="width, height, max, mean (mm) or mass (g). Default: the scheme's, or width.")] = None,
@@ -44,13 +45,20 @@ def export_command(
 ) -> None:
     """Counts, shares, mean, SD, percentiles, mass, CI and sample size per fruit class and size class."""
     from fieldsize.export import build_report, choose_scheme, read_runs, write_outputs
+    from fieldsize.export.batch_dirs import expand_batch_dirs
     from fieldsize.export.reference import read_reference
     from fieldsize.export.writers import output_paths, parse_also, refuse_existing
 
     formats = parse_also(also)
     if not overwrite:  # before any work: one line, nothing written
         refuse_existing(output_paths(out, plot, formats))
-    loaded = read_runs(runs)
+    expanded = expand_batch_dirs(runs)
+    for line in expanded.notes:
+        err_console.print(f"note: {escape(line)}", emoji=False)
+    for batch_dir, members in expanded.batches.items():
+        names = ", ".join(m.name for m in members)
+        err_console.print(f"batch {escape(str(batch_dir))}: {len(members)} runs ({escape(names)})", emoji=False)
+    loaded = read_runs(expanded.runs)
     inputs = {(r.path / name).resolve() for r in loaded for name in ("fruits.csv", "detections.csv", "manifest.json")}
     inputs |= {reference.resolve()} if reference is not None else set()
     for path in output_paths(out, plot, formats):  # --overwrite never replaces what is being read

@@ -8,12 +8,16 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from fieldsize.cli.edge import console, err_console, handle_errors
+from rich.markup import escape
+
+from fieldsize.cli.edge import console, err_console, fail, handle_errors
+from fieldsize.errors import ConfigError
 from fieldsize.profile_files import DEFAULT_PROFILE
 
 if TYPE_CHECKING:
     from rich.table import Table
 
+    from fieldsize.batch.batch_file import RunEntry
     from fieldsize.pipeline import SurveyStats
     from fieldsize.survey import SurveyOutputs
     from fieldsize.types import FrameResult
@@ -91,16 +95,18 @@ def summary_table(stats: SurveyStats, outputs: SurveyOutputs) -> Table:
 
 @handle_errors
 def survey_command(
-    input: Annotated[
-        str | None,
+    inputs: Annotated[
+        list[str] | None,
         typer.Argument(
             metavar="INPUT",
             help="A .db3/.bag recording, a folder of frames, an image file (camera.yaml beside it), or 'live'. "
-            "Default: the built-in sample.",
+            "Several inputs, a folder of recordings, a glob ('rows/*.db3') or a list file (@rows.txt, or a .txt "
+            "file) make a batch: one run folder per input under --out. Default: the built-in sample.",
         ),
     ] = None,
     profile: Annotated[str, typer.Option("--profile", "-p", help="Profile name or YAML path.")] = DEFAULT_PROFILE,
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder (default fieldsize-runs/survey-<time>).")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder (default fieldsize-runs/survey-<time>, "
+                                             "or batch-<time> for a batch).")] = None,
     max_frames: Annotated[int | None, typer.Option("--max-frames", min=1, help="Stop after this many frames.")] = None,
     no_rerun: Annotated[bool, typer.Option("--no-rerun", help="Do not write recording.rrd.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar or progress lines.")] = False,
@@ -110,16 +116,70 @@ def survey_command(
         "Checked as the profile is; recorded in manifest.json.",
     )] = None,
     overwrite: Annotated[bool, typer.Option(
-        "--overwrite", help="Replace the run already in --out (its files are removed first).",
+        "--overwrite", help="Replace the run already in --out (its files are removed first). One input only.",
     )] = False,
+    jobs: Annotated[int | None, typer.Option(
+        "--jobs", "-j", min=1, help="Batch: surveys at once, each in its own process "
+        "(default: the cores, fewer when memory is short: about 1.5 GB each).",
+    )] = None,
+    redo: Annotated[bool, typer.Option(
+        "--redo", help="Batch: survey again the runs already complete (default: skip those made from the same "
+        "input, profile and version; unfinished runs are always surveyed again).",
+    )] = False,
+    cluster: Annotated[str | None, typer.Option(
+        "--cluster", metavar="ADDRESS", help="Batch: submit the surveys to this Dask scheduler (tcp://host:8786; "
+        "default $FIELDSIZE_DASK_SCHEDULER unless --jobs is given, else run here). Inputs and --out must be at the "
+        "same paths on every worker. Needs Dask: pip install 'fieldsize\\[cluster]'.",
+    )] = None,
 ) -> None:
     """Detect, locate and size every fruit, writing detections.csv, recording.rrd and manifest.json.
 
-    A bar shows the progress on a terminal; otherwise (a log, a pipe) a plain line every 50 frames or 10%."""
+    A bar shows the progress on a terminal; otherwise (a log, a pipe) a plain line every 50 frames or 10%.
+    With several inputs, each is surveyed into its own folder under --out, listed in --out/batch.json."""
+    from fieldsize.batch.cluster import scheduler_address
+    from fieldsize.batch.inputs import is_batch
+
+    specs = list(inputs or [])
+    if cluster and jobs is not None:
+        raise ConfigError("--jobs is for surveys on this machine: with --cluster the Dask workers run them")
+    address = scheduler_address(cluster) if jobs is None else None  # --jobs runs here, whatever the variable says
+    if is_batch(specs) or (specs and cluster):
+        if overwrite:
+            raise ConfigError("--overwrite is for one input: in a batch unfinished runs are surveyed again anyway, "
+                              "and --redo replaces complete ones")
+        if address and not _dask_installed():
+            from fieldsize.batch.cluster import INSTALL_HINT
+
+            raise fail(INSTALL_HINT)
+        _survey_batch(specs, profile, out, max_frames, no_rerun, quiet, overrides or [], jobs, redo, address)
+        return
+    for flag, given in (("--redo", redo), ("--jobs", jobs is not None)):
+        if given:
+            raise ConfigError(f"{flag} is for a batch (several inputs); for one input, --overwrite replaces its run")
+    _survey_one(specs[0] if specs else None, profile, out, max_frames, no_rerun, quiet, overrides, overwrite)
+
+
+def _dask_installed() -> bool:
+    from importlib.util import find_spec
+
+    try:
+        return find_spec("dask.distributed") is not None
+    except (ImportError, ValueError):  # dask itself missing, or a module set to None (as tests do)
+        return False
+
+
+def _survey_one(
+    input: str | None, profile: str, out: Path | None, max_frames: int | None, no_rerun: bool, quiet: bool,
+    overrides: list[str] | None, overwrite: bool,
+) -> None:
+    from fieldsize.sources.resolve import resolve_source
+
+    input_spec = input if input is not None else _sample_input()
+    resolve_source(input_spec)  # a missing or unknown input is told before the survey's heavy imports
+
     from fieldsize.cli.progress import SurveyProgress, expected_frames
     from fieldsize.survey import survey
 
-    input_spec = input if input is not None else _sample_input()
     out_dir = out or default_out_dir()
     progress = SurveyProgress(err_console, quiet=quiet)
 
@@ -143,3 +203,41 @@ def survey_command(
             overwrite=overwrite,
         )
     console.print(summary_table(stats, outputs))
+
+
+def _survey_batch(
+    specs: list[str], profile: str, out: Path | None, max_frames: int | None, no_rerun: bool, quiet: bool,
+    overrides: list[str], jobs: int | None, redo: bool, cluster: str | None,
+) -> None:
+    from fieldsize.batch.runner import run_batch
+    from fieldsize.cli.batch_progress import BatchProgress
+
+    out_dir = out or Path("fieldsize-runs") / time.strftime("batch-%Y%m%d-%H%M%S")
+    with BatchProgress(err_console, quiet=quiet) as progress:
+        outcome = run_batch(specs, profile, out_dir, overrides=overrides, max_frames=max_frames,
+                            rerun=False if no_rerun else None, jobs=jobs, redo=redo, cluster=cluster, display=progress)
+    console.print(batch_table(outcome.runs))
+    counts = ", ".join(f"{outcome.count(status)} {status}" for status in
+                       ("complete", "skipped", "failed", "refused", "interrupted") if outcome.count(status))
+    summary = f"{len(outcome.runs)} runs: {counts}; batch manifest {outcome.batch_file}"
+    if outcome.interrupted:
+        err_console.print(f"interrupted: {summary}; every finished run is intact, run the same command again "
+                          "to survey the rest", markup=False, emoji=False)
+        raise typer.Exit(130)
+    if not outcome.ok:
+        bad = [r.name for r in outcome.runs if not r.ok]
+        raise fail(f"{len(bad)} of {len(outcome.runs)} runs did not complete ({', '.join(bad)}): {summary}")
+    console.print(summary, markup=False, emoji=False)
+
+
+def batch_table(runs: list[RunEntry]) -> Table:
+    from rich.table import Table
+
+    table = Table(title="batch summary", show_header=True, header_style="bold")
+    for name, justify in (("run", "left"), ("status", "left"), ("frames", "right"), ("detections", "right"),
+                          ("fruit", "right")):
+        table.add_column(name, justify=justify)  # type: ignore[arg-type]
+    for run in runs:
+        table.add_row(escape(run.name), escape(run.status), *(str(v) if v is not None else "-"
+                                                             for v in (run.frames, run.detections, run.fruits)))
+    return table
