@@ -93,7 +93,7 @@ def survey_results() -> list[FrameResult]:
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("rrd") / "recording.rrd"
-    with RerunSink(path, jpeg_quality=90) as sink:
+    with RerunSink(path, jpeg_quality=90, color_every=1, depth_every=1) as sink:  # every frame's images
         for result in survey_results():
             sink.write(result)
     return path
@@ -226,7 +226,7 @@ def test_rrd_empty_frame_clears_boxes_and_nan_sizes_are_labelled(recording: Path
 
 def test_rrd_is_readable_while_still_open(tmp_path: Path) -> None:
     path = tmp_path / "recording.rrd"
-    sink = RerunSink(path)
+    sink = RerunSink(path, flush_every=1)
     for result in survey_results()[:3]:
         sink.write(result)
     s = read_rrd_summary(path)  # every write flushes: no close needed
@@ -275,7 +275,7 @@ def test_rrd_survives_a_killed_process(tmp_path: Path) -> None:
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_sinks import make_result
         from fieldsize.sinks import RerunSink
-        sink = RerunSink({str(path)!r})
+        sink = RerunSink({str(path)!r}, flush_every=1, color_every=1, depth_every=1)
         for i in range(5):
             sink.write(make_result(i, i % 3))
         os.kill(os.getpid(), signal.SIGKILL)
@@ -352,7 +352,7 @@ def test_full_disk_raises_and_leaves_valid_files(tmp_path: Path) -> None:
         k = CameraIntrinsics(160, 120, 150.0, 150.0, 80.0, 60.0)
         written = {{}}
         for name, sink in (("csv", CsvSink({str(tmp_path / "d.csv")!r})),
-                           ("rrd", RerunSink({str(tmp_path / "r.rrd")!r}, flush_timeout_s=2.0))):
+                           ("rrd", RerunSink({str(tmp_path / "r.rrd")!r}, flush_timeout_s=2.0, flush_every=1))):
             written[name] = None
             for i in range(200):
                 r = make_result(i, 150, k=k)
@@ -375,7 +375,7 @@ def test_full_disk_raises_and_leaves_valid_files(tmp_path: Path) -> None:
     assert len(rows) == 150 * written["csv"][0]
     assert rows[-1]["frame"] == written["csv"][0] - 1
     s = read_rrd_summary(tmp_path / "r.rrd")
-    assert s["frames"] == written["rrd"][0]
+    assert s["frames"] == written["rrd"][0], s
     assert s["camera"]["width"] == small.width
 
 

@@ -23,6 +23,14 @@ class SpeedResult:
     profile: str
     stats: SurveyStats
     recording_mb: float
+    bare_s: float = float("nan")  # the bare playback + align loop over the same frames, measured beside it
+    bare_frames: int = 0
+    serial_s: float = float("nan")  # the same survey reading each frame when the loop asks (no read-ahead)
+
+    @property
+    def ratio(self) -> float:
+        """The survey's wall time over the bare loop's: the figure that does not depend on the machine."""
+        return self.stats.wall_s / self.bare_s if self.bare_s > 0 else float("nan")
 
     def markdown(self, command: str) -> str:
         per = self.stats.ms_per_frame()
@@ -39,6 +47,12 @@ class SpeedResult:
             "",
             f"**{self.stats.fps:.1f} frames/s** over {self.stats.frames} frames ({self.stats.wall_s:.2f} s wall time, "
             f"{self.stats.detections} detections).",
+            "",
+            f"**{self.ratio:.2f} times the wall time of the bare playback + align loop** over the same recording, "
+            f"measured in the same run ({self.bare_s:.2f} s for {self.bare_frames} frames, "
+            f"{self.bare_frames / self.bare_s:.1f} frames/s: a survey cannot read its input faster). Without "
+            f"reading ahead (each frame decoded when the loop asks for it) the survey took {self.serial_s:.2f} s, "
+            f"{self.serial_s / self.bare_s:.2f} times the bare loop. Load average at the start: {_load()}.",
             "",
             "| stage | ms per frame | share |",
             "|---|---:|---:|",
@@ -68,9 +82,34 @@ def bench_recording(frames: int = 300) -> Path:
     return path
 
 
+def _load() -> str:
+    try:
+        return ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    except OSError:
+        return "unknown"
+
+
+def bare_loop(input_spec: str, frames: int) -> tuple[float, int]:
+    """Seconds to play `frames` frames of the input through its source (decode and align) and nothing else."""
+    from fieldsize.sources import open_source
+
+    count = 0
+    started = time.perf_counter()
+    with open_source(input_spec) as source:
+        for _frame in source.frames():
+            count += 1
+            if count >= frames:
+                break
+    return time.perf_counter() - started, count
+
+
 def run_speed(input_spec: str | None, profile: str, frames: int = 300) -> SpeedResult:
+    """The survey with read-ahead, the bare loop and the survey without read-ahead, one after the other
+    (so that the machine's load is as alike as it can be); the ratios are the figures."""
     input_spec = input_spec or str(bench_recording(frames))
+    bare_s, bare_frames = bare_loop(input_spec, frames)
     with tempfile.TemporaryDirectory(prefix="fieldsize-bench-") as tmp:
-        stats, outputs = survey(input_spec, profile, Path(tmp), max_frames=frames)
+        stats, outputs = survey(input_spec, profile, Path(tmp) / "ahead", max_frames=frames)
         size = outputs.recording.stat().st_size / 1e6 if outputs.recording and outputs.recording.exists() else 0.0
-    return SpeedResult(input_spec, profile, stats, size)
+        serial, _ = survey(input_spec, profile, Path(tmp) / "serial", max_frames=frames, read_ahead=0)
+    return SpeedResult(input_spec, profile, stats, size, bare_s, bare_frames, serial.wall_s)

@@ -1,4 +1,5 @@
-"""`fieldsize bench speed|accuracy|counting|export|detection`: the benchmarks whose reports docs/benchmarks/ keeps."""
+"""`fieldsize bench speed|accuracy|counting|export|detection|batch`: the benchmarks whose reports
+docs/benchmarks/ keeps."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from fieldsize.cli.edge import console, err_console, handle_errors
 from fieldsize.profile_files import DEFAULT_PROFILE
 
 app = typer.Typer(
-    help="Benchmarks: survey speed, location and size accuracy, fruit counting, export size classes and detection. "
+    help="Benchmarks: survey speed, location and size accuracy, fruit counting, export size classes, detection and "
+    "batch throughput. "
     "Each prints a Markdown report; --write also saves it (docs/benchmarks/ keeps them).",
     no_args_is_help=True,
 )
@@ -189,3 +191,60 @@ def detection(
         size = (w, h)
     scores = score_profiles(images, labels or images, profile or [DEFAULT_PROFILE], classes or [], iou, size)
     _emit(markdown(scores, images, iou, _command_line()), write)
+
+
+@app.command("batch")
+@handle_errors
+def batch(
+    recordings: Annotated[int, typer.Option("--recordings", "-r", min=1, help="Synthetic row recordings in the batch.")] = 4,
+    frames: Annotated[int, typer.Option("--frames", "-n", min=1, help="Frames per recording.")] = 60,
+    jobs: Annotated[list[int] | None, typer.Option("--jobs", "-j", min=1, help="Job counts to compare (repeatable; "
+                                                   "default 1 and 2; 1 is always run).")] = None,
+    profile: Annotated[str, typer.Option("--profile", "-p")] = DEFAULT_PROFILE,
+    rerun: Annotated[bool, typer.Option("--rerun", help="Write recording.rrd too (default: off, as disk speed "
+                                        "would dominate).")] = False,
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """Throughput of a `fieldsize survey` batch against the number of jobs on this machine (ratio to one job)."""
+    from fieldsize.bench.batch import run_batch_bench
+
+    result = run_batch_bench(profile, recordings, frames, tuple(jobs or (1, 2)), rerun,
+                             progress=lambda what: err_console.print(f"surveying {what} ..."))
+    _emit(result.markdown(_command_line()), write)
+
+
+# --- recording size and memory (issues 12 and 13) ---------------------------------------------------------
+
+
+@app.command("recording")
+@handle_errors
+def recording(
+    input: Annotated[str | None, typer.Argument(
+        metavar="INPUT", help="Recording to survey (default: the cached synthetic 300-frame row of `bench speed`).",
+    )] = None,
+    profile: Annotated[str, typer.Option("--profile", "-p")] = DEFAULT_PROFILE,
+    frames: Annotated[int, typer.Option("--frames", "-n", min=1)] = 300,
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """recording.rrd size per minute and the sink's ms per frame for each recording option (depth PNG/raw, rates)."""
+    from fieldsize.bench.recording import markdown, run_recording
+
+    input_spec, measured, quality = run_recording(input, profile, frames)
+    _emit(markdown(input_spec, profile, measured, quality, _command_line()), write)
+
+
+@app.command("memory")
+@handle_errors
+def memory(
+    input: Annotated[str | None, typer.Argument(
+        metavar="INPUT", help="Also survey this recording (Rerun on, then off), sampling memory every 100 frames.",
+    )] = None,
+    profile: Annotated[str, typer.Option("--profile", "-p")] = DEFAULT_PROFILE,
+    frames: Annotated[int, typer.Option("--frames", "-n", min=400, help="Frames written (and surveyed).")] = 3000,
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """Memory (RSS) growth over a long recording: the Rerun sink alone (before/after), and a survey of INPUT."""
+    from fieldsize.bench.memory import markdown, run_memory
+
+    runs = run_memory(input, profile, frames, progress=lambda what: err_console.print(f"measuring {what} ..."))
+    _emit(markdown(runs, input, profile, frames, _command_line()), write)

@@ -6,8 +6,13 @@ in the colour camera frame (x right, y down, z forward), which is also `world`:
     world                           ViewCoordinates RDF (static)
     world/camera                    Pinhole of the colour camera (static, logged with the first frame)
     world/camera/calibration        TextDocument: JSON of intrinsics, depth intrinsics, extrinsics, depth scale (static)
-    world/camera/image/color        EncodedImage, JPEG
-    world/camera/image/depth        DepthImage, raw uint16 units, meter = 1 / depth_scale
+    world/camera/image/color        EncodedImage, JPEG, every `color_every`-th frame; on the frames between,
+                                    the media type alone (a few bytes: the viewer holds the last image, and
+                                    readers that count frames by their colour row, such as rrd_read's
+                                    summary, still see every frame)
+    world/camera/image/depth        EncodedDepthImage, 16-bit PNG of the raw units (lossless), or with
+                                    depth_format "raw" a DepthImage; meter = 1 / depth_scale; every
+                                    `depth_every`-th frame (the viewer holds the last one in between)
     world/camera/image/detections   Boxes2D labelled "#7 tomato 54x61 mm" (track id when tracked, height x width
                                     like the CSV's column order), plus AnyValues height_mm, width_mm, depth_mm,
                                     confidence, flags and track_id (-1: none) per box, and world_x/y/z_mm
@@ -19,9 +24,17 @@ in the colour camera frame (x right, y down, z forward), which is also `world`:
                                     the final fruit table (one entry per fruits.csv row; see `log_fruits`)
 
 Per frame on the `frame` sequence timeline and the `time` timeline (the frame's timestamp, as a
-duration in seconds). Every frame is flushed to disk before `write` returns, so a run that stops for
-any reason leaves a file that reads back every finished frame. A failed write cuts the file back to
-the end of the last complete frame and raises SinkError.
+duration in seconds); boxes, sizes and counts on every frame, whatever the image rates.
+
+The stream is flushed to disk every `flush_every` frames and when the sink closes (the end of any
+survey, interrupted or failed included), so a process killed outright (kill -9) loses at most the last
+`flush_every - 1` frames of the recording. Why not every frame: rerun-sdk 0.41's file writer keeps an
+index row for every chunk it writes until the footer (its RRD manifest, one column per timeline and
+component, padded on every row), and each flush makes one chunk per entity; flushing every frame made
+memory grow by about 22 KB per frame; every 30 frames, by 0.2 to 2.4 KB per frame (docs/benchmarks/memory.md).
+Rerun's own batching thresholds are set out of the way so that chunks are cut only at these flushes. A
+failed write cuts the file back to the end of the last complete flush and raises SinkError, saying how
+many frames the file keeps.
 
 Rerun saves into a FIFO that `_FileRelay` copies to the real file. Why: once rerun-sdk 0.41's own
 file writer meets a write error (a full disk), every later flush, disconnect or garbage collection of
@@ -40,7 +53,7 @@ import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import cv2
 import numpy as np
@@ -49,10 +62,25 @@ import rerun as rr
 
 from fieldsize.errors import SinkError
 from fieldsize.fruit_table import Fruit
+from fieldsize.sinks.output_files import open_output
 from fieldsize.types import Flag, Frame, FrameResult
 
 if TYPE_CHECKING:
+    from fieldsize.profile import RecordingOptions
     from fieldsize.survey_end import SurveyEnd
+
+DepthFormat = Literal["png", "raw"]
+# The defaults of fieldsize.profile.RecordingOptions (kept equal: a test compares them).
+COLOR_EVERY = 2
+DEPTH_EVERY = 15
+DEPTH_FORMAT: DepthFormat = "png"
+FLUSH_EVERY = 30
+PNG_PARAMS = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_RLE]
+# Chunks are cut at our flushes only (see the module docstring): no periodic tick, no size or row limit
+# that `flush_every` frames of 640x480 (or much larger) images could reach.
+_BATCHER_FLUSH_TICK_S = 24 * 3600.0
+_BATCHER_FLUSH_BYTES = 1 << 30
+_BATCHER_FLUSH_ROWS = 1 << 20
 
 COLOR = "world/camera/image/color"
 DEPTH = "world/camera/image/depth"
@@ -115,9 +143,10 @@ class _FileRelay:
         self._writer_open = True
         self.good_size = 0  # the file's size at the end of the last complete frame
         self.error: OSError | None = None  # the first write error; later bytes are discarded
+        self.path = Path(path)
         try:
-            self._file = open(path, "wb")
-        except OSError:
+            self._file = os.fdopen(open_output(self.path), "wb")  # never through a symbolic link
+        except (OSError, SinkError):
             self.close()
             raise
 
@@ -194,7 +223,7 @@ class _FileRelay:
                 self.error = self.error or exc
         if self.error is not None and file is not None:
             try:
-                os.truncate(file.name, self.good_size)
+                os.truncate(self.path, self.good_size)
             except OSError:
                 pass  # nothing more can be done for a file that cannot be written at all
         os.close(self._fd)
@@ -212,19 +241,35 @@ class RerunSink:
         application_id: str = "fieldsize",
         recording_id: str | None = None,
         flush_timeout_s: float = 10.0,
+        color_every: int = COLOR_EVERY,
+        depth_every: int = DEPTH_EVERY,
+        depth_format: DepthFormat = DEPTH_FORMAT,
+        flush_every: int = FLUSH_EVERY,
     ) -> None:
+        if min(color_every, depth_every, flush_every) < 1:
+            raise ValueError("color_every, depth_every and flush_every must be at least 1")
+        if depth_format not in ("png", "raw"):
+            raise ValueError(f"depth_format must be 'png' or 'raw', not {depth_format!r}")
         self.path = Path(path)
         self.jpeg_quality = int(jpeg_quality)
         self.log_depth = log_depth
+        self.color_every = int(color_every)
+        self.depth_every = int(depth_every)
+        self.depth_format: DepthFormat = depth_format
+        self.flush_every = int(flush_every)
         self.flush_timeout_s = flush_timeout_s
         self.recording_id = recording_id or str(uuid.uuid4())
-        self.frames_written = 0
+        self.frames_written = 0  # logged to the stream; on disk after the next flush or close
+        self.frames_flushed = 0  # on disk
         self._camera_logged = False
         self._relay: _FileRelay | None = None
         try:
             if hasattr(os, "mkfifo"):
                 self._relay = _FileRelay(self.path)
-            rec = rr.RecordingStream(application_id, recording_id=self.recording_id)
+            batcher = rr.ChunkBatcherConfig(
+                flush_tick=_BATCHER_FLUSH_TICK_S, flush_num_bytes=_BATCHER_FLUSH_BYTES, flush_num_rows=_BATCHER_FLUSH_ROWS
+            )
+            rec = rr.RecordingStream(application_id, recording_id=self.recording_id, batcher_config=batcher)
             rec.save(self._relay.fifo if self._relay else self.path)
             if self._relay is not None:
                 self._relay.remove_fifo()  # both ends are open; a killed process leaves nothing behind
@@ -236,6 +281,20 @@ class RerunSink:
         rec.log("world", rr.ViewCoordinates.RDF, static=True)
         self._flush()
 
+    @classmethod
+    def from_options(cls, path: str | Path, options: RecordingOptions, **kwargs: object) -> RerunSink:
+        """A sink set up by the profile's `recording` section."""
+        return cls(
+            path,
+            jpeg_quality=options.jpeg_quality,
+            log_depth=options.depth,
+            color_every=options.color_every,
+            depth_every=options.depth_every,
+            depth_format=options.depth_format,
+            flush_every=options.flush_every,
+            **kwargs,  # type: ignore[arg-type]
+        )
+
     def write(self, result: FrameResult) -> None:
         rec = self._require_open()
         frame = result.frame
@@ -243,12 +302,17 @@ class RerunSink:
             self._log_camera(rec, frame)
         rec.set_time("frame", sequence=frame.index)
         rec.set_time("time", duration=frame.timestamp_s)
-        rec.log(COLOR, rr.EncodedImage(contents=self._jpeg(frame.color), media_type="image/jpeg"))
-        if self.log_depth:
-            rec.log(DEPTH, rr.DepthImage(frame.depth, meter=1.0 / frame.depth_scale))
+        n = self.frames_written
+        if n % self.color_every == 0:
+            rec.log(COLOR, rr.EncodedImage(contents=self._jpeg(frame.color), media_type="image/jpeg"))
+        else:  # the media type alone: the viewer holds the last image, and the frame still has a colour row
+            rec.log(COLOR, rr.EncodedImage.from_fields(media_type="image/jpeg"))
+        if self.log_depth and n % self.depth_every == 0:
+            rec.log(DEPTH, self._depth_image(frame))
         self._log_measurements(rec, result)
-        self._flush()
         self.frames_written += 1
+        if self.frames_written - self.frames_flushed >= self.flush_every:
+            self._flush()
 
     def finish(self, end: SurveyEnd) -> None:
         """The final fruit table (periodic tables are left to fruits.csv), then the footer."""
@@ -329,6 +393,15 @@ class RerunSink:
             raise SinkError(f"cannot write {self.path}: JPEG encoding of a colour frame failed")
         return buf
 
+    def _depth_image(self, frame: Frame) -> rr.DepthImage | rr.EncodedDepthImage:
+        meter = 1.0 / frame.depth_scale
+        if self.depth_format == "raw":
+            return rr.DepthImage(frame.depth, meter=meter)
+        ok, buf = cv2.imencode(".png", np.ascontiguousarray(frame.depth, dtype=np.uint16), PNG_PARAMS)
+        if not ok:
+            raise SinkError(f"cannot write {self.path}: PNG encoding of a depth frame failed")
+        return rr.EncodedDepthImage(blob=buf.tobytes(), media_type="image/png", meter=meter)
+
     def _log_camera(self, rec: rr.RecordingStream, frame: Frame) -> None:
         k = frame.intrinsics
         rec.log(
@@ -391,15 +464,19 @@ class RerunSink:
         try:
             if self._relay is None:
                 rec.flush(timeout_sec=self.flush_timeout_s)
+                self.frames_flushed = self.frames_written
                 return
             self._relay.run(lambda: rec.flush(timeout_sec=self.flush_timeout_s))
             error: BaseException | None = self._relay.error
         except RuntimeError as exc:
             error = exc
-        if error is not None:
+        if error is None:
+            self.frames_flushed = self.frames_written
+        else:
             self._rec = None
             self._finish(rec)
-            raise SinkError(f"cannot write {self.path}: {_one_line(error)}")
+            kept = f" (it keeps the first {self.frames_flushed} frames)" if self.frames_written else ""
+            raise SinkError(f"cannot write {self.path}: {_one_line(error)}{kept}")
 
     def _finish(self, rec: rr.RecordingStream) -> None:
         """Disconnect (Rerun writes its footer, which allows random access) and close the file."""
