@@ -634,21 +634,27 @@ class ColorDetector:
         """The (cleaned) weak-colour mask less the fruit-colour blobs large enough to be detections and a margin
         around them: a fruit found by its colour is never found again by its paler rim, while a pale fruit
         touching it is still offered on its own."""
+        smallest_radius = math.sqrt(self.config.min_area_px * self._area_scale / math.pi) / self._scale
+        opening = _ellipse_kernel(max(smallest_radius, 3.0))
+        rest = cv2.morphologyEx(cv2.subtract(weak, strong), cv2.MORPH_OPEN, opening)
+        if not rest.any():  # nothing pale enough to be a fruit of its own: the common case, kept cheap
+            return rest
         n, labels, stats, _ = cv2.connectedComponentsWithStats(strong, connectivity=8, ltype=cv2.CV_32S)
         pixel_area = (full_shape[0] / strong.shape[0]) * (full_shape[1] / strong.shape[1])
-        kept = np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] * pixel_area >= self.config.min_area_px * self._area_scale) + 1
-        if not kept.size:
-            return weak
-        claimed = fill_holes(np.isin(labels, kept).view(np.uint8) * np.uint8(255), None)
+        large = stats[:, cv2.CC_STAT_AREA] * pixel_area >= self.config.min_area_px * self._area_scale
+        large[0] = False
+        if not large.any():
+            return cv2.morphologyEx(weak, cv2.MORPH_OPEN, opening)
+        kept = large[labels]  # the blobs that are detections of their own
+        claimed = fill_holes(kept.view(np.uint8) * np.uint8(255), None)
         margin = max(self.config.close_px, self.config.open_px, 3) / self._scale
         claimed = cv2.dilate(claimed, _ellipse_kernel(2 * margin + 1))
         # What is left of a pale rim is a thin ring: an opening as wide as the smallest fruit's radius
         # removes it and keeps a pale fruit. A wider rim would close, holes filled, into that fruit again.
-        smallest_radius = math.sqrt(self.config.min_area_px * self._area_scale / math.pi) / self._scale
-        rest = cv2.morphologyEx(weak & ~claimed, cv2.MORPH_OPEN, _ellipse_kernel(max(smallest_radius, 3.0)))
+        rest = cv2.morphologyEx(cv2.subtract(weak, claimed), cv2.MORPH_OPEN, opening)
         n_rest, rest_labels = cv2.connectedComponents(fill_holes(rest, None), connectivity=8, ltype=cv2.CV_32S)
         encloses = np.zeros(n_rest, bool)
-        encloses[rest_labels[np.isin(labels, kept)]] = True
+        encloses[rest_labels[kept]] = True
         encloses[0] = False
         rest[encloses[rest_labels]] = 0
         return rest
