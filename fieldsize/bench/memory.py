@@ -11,15 +11,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import platform
 import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+from fieldsize.bench.report_header import report_header
 
 from fieldsize.sinks.rerun_sink import FLUSH_EVERY
 
@@ -187,13 +186,7 @@ def run_memory(
 
 def markdown(runs: Sequence[MemoryRun], input_spec: str | None, profile: str, frames: int, command: str) -> str:
     lines = [
-        "# Memory over a long run",
-        "",
-        f"Command: `{command}`",
-        "",
-        f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, Python {platform.python_version()}, "
-        f"{time.strftime('%Y-%m-%d')}",
-        "",
+        *report_header("Memory over a long run", command),
         f"{frames} frames per run, each run in a fresh process; RSS sampled every {SAMPLE_EVERY} frames, each time "
         "after glibc's malloc_trim (freed buffers handed back, so what is left is memory in use). Growth is "
         f"from frame {WARM_UP_FRAMES} to the end (the limit of issue 12: under {LIMIT_MB:.0f} MB); the slope is a "

@@ -8,13 +8,13 @@ in one run, so compare them as ratios on a busy machine.
 
 from __future__ import annotations
 
-import os
-import platform
 import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+
+from fieldsize.bench.report_header import report_header
 
 from fieldsize.sinks.rerun_sink import COLOR_EVERY, DEPTH_EVERY, DEPTH_FORMAT, FLUSH_EVERY, RerunSink
 from fieldsize.types import FrameResult
@@ -99,13 +99,7 @@ def run_recording(input_spec: str | None, profile: str, frames: int) -> tuple[st
 def markdown(input_spec: str, profile: str, measured: Sequence[OptionResult], quality: int, command: str) -> str:
     frames = measured[0].frames if measured else 0
     lines = [
-        "# Recording size and cost per option",
-        "",
-        f"Command: `{command}`",
-        "",
-        f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, Python {platform.python_version()}, "
-        f"{time.strftime('%Y-%m-%d')}",
-        "",
+        *report_header("Recording size and cost per option", command),
         f"Input: {input_spec} ({frames} frames); profile `{profile}` (JPEG quality {quality}). Size per minute "
         f"is for {FPS:.0f} frames/s. Boxes, sizes, counts and the fruit table are on every frame in every option.",
         "",

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import os
-import platform
 import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from fieldsize.bench.report_header import report_header
 from fieldsize.pipeline import STAGES, SurveyStats
 from fieldsize.sample import cache_dir
 from fieldsize.survey import survey
@@ -35,13 +35,7 @@ class SpeedResult:
     def markdown(self, command: str) -> str:
         per = self.stats.ms_per_frame()
         lines = [
-            "# Survey speed",
-            "",
-            f"Command: `{command}`",
-            "",
-            f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, Python {platform.python_version()}, "
-            f"{time.strftime('%Y-%m-%d')}",
-            "",
+            *report_header("Survey speed", command),
             f"Input: {self.input} (synthetic `{BENCH_SCENARIO}` scenario, 640x480, {self.stats.frames} frames)",
             f"Profile: `{self.profile}`; Rerun logging on ({self.recording_mb:.1f} MB recording.rrd).",
             "",
