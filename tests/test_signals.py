@@ -40,7 +40,20 @@ def test_a_signal_during_a_frame_is_raised_at_the_next_frame_boundary():
     assert (caught.value.status, caught.value.exit_code) == ("interrupted (SIGTERM)", 143)
 
 
-def test_a_signal_while_waiting_for_a_frame_is_raised_at_once():
+def _hangup_default() -> None:
+    """A child's SIGHUP back to its default: the tests may run under nohup (CI started by a script), and an
+    ignored SIGHUP rightly stays ignored in a survey."""
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
+@pytest.fixture
+def hangup_default():
+    previous = signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    yield
+    signal.signal(signal.SIGHUP, previous)
+
+
+def test_a_signal_while_waiting_for_a_frame_is_raised_at_once(hangup_default):
     with SurveySignals() as signals:
         with pytest.raises(Interrupted) as caught:
             with signals.interruptible():
@@ -86,7 +99,8 @@ def test_a_second_signal_exits_at_once_after_the_cheap_steps(tmp_path):
             os.kill(os.getpid(), signal.SIGTERM)
             time.sleep(60)
     """
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=50)
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=50,
+                          preexec_fn=_hangup_default)
     assert proc.returncode == 143
     assert (tmp_path / "step").read_text() == str(int(signal.SIGTERM))
     err = proc.stderr.decode()
@@ -108,7 +122,8 @@ def test_a_second_signal_exits_even_while_the_main_thread_is_stuck_in_c_code(tmp
             libc.pthread_mutex_lock(mutex)
             libc.pthread_mutex_lock(mutex)  # a second lock of a normal mutex: waits for ever, in C
     """
-    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, timeout=60,
+                          preexec_fn=_hangup_default)
     assert proc.returncode == 128 + signal.SIGHUP, proc.stderr.decode()[-2000:]
     assert "stopped at once by a second SIGHUP" in proc.stderr.decode()
 
@@ -196,13 +211,18 @@ def _frames_in_csv(csv: Path) -> set[int]:
     return {int(line.split(",", 1)[0]) for line in lines if line}
 
 
+def _ignored_interrupt() -> None:
+    _hangup_default()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _start_survey(recording: Path, out: Path) -> subprocess.Popen:
     """`fieldsize survey` in a process of its own, started with SIGINT ignored (as a job started with `&`
     by a script is), once it has written two frames with detections."""
     proc = subprocess.Popen(
         [str(FIELDSIZE), "survey", str(recording), "--out", str(out), "-q"], cwd=REPO,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+        preexec_fn=_ignored_interrupt,
     )
     while len(_frames_in_csv(out / "detections.csv")) < 2:
         if proc.poll() is not None:
