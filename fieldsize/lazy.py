@@ -23,3 +23,21 @@ def lazy_names(package: str, homes: Mapping[str, str]) -> tuple[Callable[[str], 
         return sorted(set(namespace) | set(homes))
 
     return __getattr__, __dir__
+
+
+def lazy_module(name: str, namespace: dict[str, Any], alias: str) -> Any:
+    """A stand-in for `import name as alias` in the module whose globals are `namespace`: the first
+    attribute asked of it imports `name` and puts the module itself under `alias`, so later uses cost
+    nothing. For modules that must load without numpy or OpenCV (a CLI answering a missing input); a type
+    checker should see the real import (under TYPE_CHECKING)."""
+
+    class Pending:
+        def __getattr__(self, attribute: str) -> Any:
+            module = import_module(name)
+            namespace[alias] = module
+            return getattr(module, attribute)
+
+        def __repr__(self) -> str:
+            return f"<{name}, imported on first use>"
+
+    return Pending()

@@ -11,10 +11,14 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import numpy as np
+from fieldsize.lazy import lazy_module
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from fieldsize.fruit_table import FruitTable
+else:  # a missing input is told without loading numpy (see fieldsize.sources)
+    np = lazy_module("numpy", globals(), "np")
 
 
 class Flag(enum.IntFlag):

@@ -39,6 +39,7 @@ def test_a_missing_input_is_told_before_the_survey_stack_is_imported(tmp_path):
     )
     modules = imported_modules(code)
     assert "fieldsize.sources.resolve" in modules
-    loaded = sorted(m for m in modules if m.split(".")[0] in ("scipy", "rerun", "pyrealsense2", "onnxruntime")
+    loaded = sorted(m for m in modules if m.split(".")[0] in ("scipy", "rerun", "pyrealsense2", "onnxruntime",
+                                                               "cv2", "numpy", "yaml")
                     or m in ("fieldsize.survey", "fieldsize.fusion"))
     assert not loaded, f"surveying a missing input loads {loaded}"

@@ -62,18 +62,25 @@ import struct
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
-import cv2
-import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from fieldsize.errors import SourceError
-from fieldsize.geometry import register_depth
-from fieldsize.errors import format_validation_error
+from fieldsize.errors import SourceError, format_validation_error
+from fieldsize.lazy import lazy_module
 from fieldsize.sources.base import Source, SourceOptions
 from fieldsize.types import CameraIntrinsics, Extrinsics, Frame
-from fieldsize.yaml_load import YamlProblem, loads, read_text
+
+if TYPE_CHECKING:
+    import cv2
+    import numpy as np
+
+    from fieldsize import geometry, yaml_load
+else:  # loaded on first use: resolving an input (accepts) must not load them
+    cv2 = lazy_module("cv2", globals(), "cv2")
+    np = lazy_module("numpy", globals(), "np")
+    geometry = lazy_module("fieldsize.geometry", globals(), "geometry")
+    yaml_load = lazy_module("fieldsize.yaml_load", globals(), "yaml_load")
 
 CAMERA_FILE = "camera.yaml"
 COLOR_SUFFIXES = (".png", ".jpg", ".jpeg")
@@ -140,8 +147,8 @@ def _load_camera(folder: Path) -> CameraConfig:
     if not path.is_file():
         raise SourceError(f"no {CAMERA_FILE} in {folder} (it gives the cameras' intrinsics; see docs/folder-input.md)")
     try:
-        data = loads(read_text(path, SourceError, CAMERA_FILE))
-    except YamlProblem as exc:
+        data = yaml_load.loads(yaml_load.read_text(path, SourceError, CAMERA_FILE))
+    except yaml_load.YamlProblem as exc:
         line = f" (line {exc.line})" if exc.line is not None else ""
         raise SourceError(f"{path} is not valid YAML{line}: {exc}") from None
     if not isinstance(data, dict):
@@ -387,7 +394,7 @@ def _read_timestamps(path: Path, count: int) -> list[float]:
     any file (`timestamps: /etc/passwd`), so its text is not echoed."""
     if not path.exists():
         raise SourceError(f"timestamps file not found: {path}")
-    text = read_text(path, SourceError, "timestamps file")
+    text = yaml_load.read_text(path, SourceError, "timestamps file")
     values: list[float] = []
     lines: list[int] = []
     for n, line in enumerate(text.splitlines(), start=1):
@@ -555,7 +562,7 @@ class FolderSource(Source):
             depth = np.ascontiguousarray(depth[:, ::-1])
         t1 = time.perf_counter()
         if not self.registered:
-            depth = register_depth(depth, depth_intr, color_intr, self.depth_to_color, self.depth_scale)
+            depth = geometry.register_depth(depth, depth_intr, color_intr, self.depth_to_color, self.depth_scale)
         t2 = time.perf_counter()
         self._add_time("decode", (t1 - t0) * 1000.0)
         self._add_time("align", (t2 - t1) * 1000.0)

@@ -16,15 +16,21 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import cv2
-import numpy as np
 from pydantic import Field
 
 from fieldsize.errors import NoCameraError, SourceError
 from fieldsize.sources.base import Source, SourceOptions
+from fieldsize.lazy import lazy_module
 from fieldsize.types import CameraIntrinsics, Extrinsics, Frame
+
+if TYPE_CHECKING:
+    import cv2
+    import numpy as np
+else:  # loaded on first use: resolving an input (accepts) must not load them
+    cv2 = lazy_module("cv2", globals(), "cv2")
+    np = lazy_module("numpy", globals(), "np")
 
 RECORDING_SUFFIXES = (".db3", ".bag")
 COLOR_FORMATS = ("rgb8", "bgr8", "rgba8", "bgra8", "yuyv", "uyvy", "y8", "mjpeg")
