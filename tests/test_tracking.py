@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import math
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -482,3 +483,50 @@ def test_a_fruit_is_detectable_by_the_colour_it_shows_not_by_its_ripeness_stage(
     assert shows_fruit_colour(colours["ripe"], skin_px=160, blush_px=0, least_px=150)
     assert not shows_fruit_colour(colours["green"], skin_px=5000, blush_px=0, least_px=150)
     assert shows_fruit_colour(colours["breaker"], skin_px=-1, blush_px=-1, least_px=150)  # an older truth file
+
+
+def test_an_unconfirmed_track_survives_a_frame_merged_into_its_neighbour():
+    # Two touching fruit: in frame 3 the detector gives one box over both, which the left one's track takes.
+    # The right one's track, not yet confirmed, must go on after that frame rather than start again.
+    t = tracker(min_hits=5, merge_fragments=False)
+    left, right = box_at(300), box_at(360)
+    merged = (left[0], left[1], right[2], right[3])
+    for k in range(10):
+        if k == 3:
+            t.update(frame_result(k, [merged], [(0, 0, 600)]))
+        else:
+            t.update(frame_result(k, [left, right], [(-20, 0, 600), (40, 0, 600)]))
+    assert [len(track.sightings) for track in t.finish()] == [10, 9]
+
+
+def test_an_unconfirmed_track_merged_for_longer_than_tentative_max_misses_ends():
+    for tolerated, expected in ((0, [10, 6]), (1, [10, 9])):
+        t = tracker(min_hits=5, tentative_max_misses=tolerated, merge_fragments=False)
+        left, right = box_at(300), box_at(360)
+        for k in range(10):
+            boxes = [(left[0], left[1], right[2], right[3])] if k == 3 else [left, right]
+            t.update(frame_result(k, boxes, [(-20, 0, 600), (40, 0, 600)][: len(boxes)]))
+        assert [len(track.sightings) for track in t.finish()] == expected
+
+
+def test_an_unconfirmed_track_that_is_simply_missed_ends_at_once():
+    # Noise seldom comes back to the same place: a blob seen twice, missed, then seen again starts anew.
+    t = tracker(min_hits=3, merge_fragments=False)
+    for k in range(5):
+        boxes = [] if k == 2 else [box_at(200)]
+        t.update(frame_result(k, boxes, [(-120, 0, 600)] * len(boxes)))
+    assert t.finish() == []
+
+
+@pytest.mark.parametrize("verdict", [Flag.NOT_FRUIT, Flag.DEPTH_UNCHECKED])
+def test_a_track_hidden_in_a_detection_not_judged_fruit_is_not_kept(verdict):
+    t = tracker(min_hits=5, merge_fragments=False)
+    left, right = box_at(300), box_at(360)
+    for k in range(10):
+        if k == 3:
+            result = frame_result(k, [(left[0], left[1], right[2], right[3])], [(-20, 0, 600)])
+            result = replace(result, measurements=replace(result.measurements, flags=np.array([int(verdict)])))
+            t.update(result)
+        else:
+            t.update(frame_result(k, [left, right], [(-20, 0, 600), (40, 0, 600)]))
+    assert [len(track.sightings) for track in t.finish()] == [10, 6]

@@ -8,7 +8,9 @@ another whose box overlaps is not swapped in. Centres of detections cut by the i
 the shape test (often two fruit in one box) are biased, so they neither move a track's 3D state nor
 face the gate. A track is confirmed (reported) after `min_hits`
 sightings and ends after `max_misses` frames in a row without one; a track that is still unconfirmed
-ends at its first miss. The fruit stage then has the reported tracks joined where two are fragments of
+ends at its first miss (noise seldom comes back to the same place), unless the detector merged it with a
+neighbour in that frame: its box then lies inside a larger detection that another track took, one the
+depth check judged to be fruit, and it may stay hidden so for `tentative_max_misses` frames. The fruit stage then has the reported tracks joined where two are fragments of
 one fruit (`join`, with fieldsize_builtin.trackers._fragments: the later finds the fruit where the
 earlier left it, in the row frame of the camera path the fruit stage estimated, soon after, at its size).
 """
@@ -26,13 +28,14 @@ from scipy.optimize import linear_sum_assignment
 from fieldsize.geometry import box_iou
 from fieldsize.protocols import PluginConfig
 from fieldsize.tracks import UNRELIABLE_CENTRE, Sighting, Track, sightings
-from fieldsize.types import FrameResult
+from fieldsize.types import Flag, FrameResult
 from fieldsize_builtin.trackers._fragments import MergeRule, merge_fragments
 
 if TYPE_CHECKING:
     from fieldsize.camera_motion import CameraPath
 
 _REFUSED = 1e6
+UNJUDGED_OR_NOT_FRUIT = int(Flag.NOT_FRUIT | Flag.DEPTH_UNCHECKED)
 
 
 @dataclass
@@ -59,6 +62,24 @@ class _State:
         return self.center_mm + self.velocity_mm * (frame - self.center_frame)
 
 
+MERGED_COVER = 0.7  # share of a track's box that a detection covers for the track to be hidden in it
+MERGED_GROWTH = 1.5  # how much larger than the track's box that detection is: it holds more than this fruit
+
+
+def _hidden_in_merged(box: np.ndarray, xyxy: np.ndarray, ids: np.ndarray, seen: list[Sighting]) -> bool:
+    """Whether `box` lies inside a larger detection that a track took this frame and that the depth check
+    (where the profile has one) judged to be fruit: the fruit there was merged with its neighbour, not lost."""
+    area = max(float((box[2] - box[0]) * (box[3] - box[1])), 1e-9)
+    for d in np.flatnonzero(ids >= 0):
+        if seen[d].flags & UNJUDGED_OR_NOT_FRUIT:
+            continue
+        x1, y1, x2, y2 = xyxy[d]
+        inside = max(min(box[2], x2) - max(box[0], x1), 0.0) * max(min(box[3], y2) - max(box[1], y1), 0.0)
+        if inside >= MERGED_COVER * area and (x2 - x1) * (y2 - y1) >= MERGED_GROWTH * area:
+            return True
+    return False
+
+
 class Iou3dTracker:
     class Config(PluginConfig):
         high_confidence: float = Field(
@@ -74,6 +95,11 @@ class Iou3dTracker:
         )
         min_hits: int = Field(5, ge=1, description="Sightings before a track is confirmed (counted as a fruit).")
         max_misses: int = Field(5, ge=0, description="Frames in a row without a sighting after which a track ends.")
+        tentative_max_misses: int = Field(
+            1, ge=0, description="Frames in a row a track not yet confirmed may stay hidden in a larger detection "
+            "that another track took (the detector merged two touching fruit) before it ends; otherwise it ends "
+            "at its first miss.",
+        )
         smoothing: float = Field(
             0.5, gt=0, le=1, description="Weight of the newest motion in the velocity estimate (1: last step only)."
         )
@@ -126,9 +152,12 @@ class Iou3dTracker:
         for t, state in enumerate(self._active):
             if t not in matched_tracks:
                 state.misses += 1
-                if state.hits < self.config.min_hits or state.misses > self.config.max_misses:
-                    if state.hits >= self.config.min_hits:
-                        self._ended.append(state.track)
+                if state.hits < self.config.min_hits:
+                    hidden = _hidden_in_merged(state.predicted_box(frame), det.xyxy, ids, seen)
+                    if not hidden or state.misses > self.config.tentative_max_misses:
+                        continue
+                elif state.misses > self.config.max_misses:
+                    self._ended.append(state.track)
                     continue
             survivors.append(state)
         self._active = survivors
