@@ -14,6 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from fieldsize.bench.colour_codecs import CodecCost, compare, markdown_rows
 from fieldsize.bench.report_header import report_header
 
 from fieldsize.sinks.rerun_sink import COLOR_EVERY, DEPTH_EVERY, DEPTH_FORMAT, FLUSH_EVERY, RerunSink
@@ -80,7 +81,10 @@ def write_recording(results: Sequence[FrameResult], option: RecordingOption, pat
     return OptionResult(option, len(results), path.stat().st_size, 1000.0 * elapsed / max(len(results), 1))
 
 
-def run_recording(input_spec: str | None, profile: str, frames: int) -> tuple[str, list[OptionResult], int]:
+def run_recording(
+    input_spec: str | None, profile: str, frames: int
+) -> tuple[str, list[OptionResult], int, list[CodecCost], str | None]:
+    """(the input, each option's result, the JPEG quality, the colour codecs' costs, a note on those)."""
     from fieldsize import profile as profiles
     from fieldsize.bench.speed import bench_recording
 
@@ -93,10 +97,12 @@ def run_recording(input_spec: str | None, profile: str, frames: int) -> tuple[st
             path = Path(tmp) / f"option{k}.rrd"
             measured.append(write_recording(results, option, path, quality))
             path.unlink()
-    return input_spec, measured, quality
+    codecs, note = compare([r.frame.color for r in results], quality, FPS, COLOR_EVERY)
+    return input_spec, measured, quality, codecs, note
 
 
-def markdown(input_spec: str, profile: str, measured: Sequence[OptionResult], quality: int, command: str) -> str:
+def markdown(input_spec: str, profile: str, measured: Sequence[OptionResult], quality: int, command: str,
+             codecs: Sequence[CodecCost] = (), codec_note: str | None = None) -> str:
     frames = measured[0].frames if measured else 0
     lines = [
         *report_header("Recording size and cost per option", command),
@@ -119,7 +125,20 @@ def markdown(input_spec: str, profile: str, measured: Sequence[OptionResult], qu
         "",
         "Milliseconds are the RerunSink's time per frame (JPEG and PNG encoding, logging, flushing), measured in "
         "one run on a shared machine: compare the ratios. Depth PNG is lossless (16-bit, zlib level 1, RLE "
-        "strategy). H.264 colour (PyAV, libx264 ultrafast, CRF 23) was measured by hand at about a fifth of "
-        "the JPEG size, but PyAV is not a dependency and `fieldsize review` reads colour as JPEG; JPEG stays.",
+        "strategy).",
+    ]
+    if codecs:
+        lines += ["", "## Colour: JPEG stills or an H.264 stream", "",
+                  "The same colour frames encoded both ways (encoding alone; what goes to the file is these bytes).",
+                  "", *markdown_rows(codecs, FPS)]
+    if codec_note:
+        lines += ["", codec_note + "."]
+    lines += [
+        "",
+        "Chosen: JPEG stays the recording's colour format. Each JPEG is a still that the viewer shows on its own; "
+        "a recording cut short (kill -9) keeps every frame written; nothing beyond OpenCV is needed. An H.264 "
+        "frame needs its keyframe and every frame between (a viewer seeking decodes them all), the frames the "
+        "encoder still holds are lost with the process, and it would make PyAV (FFmpeg) a dependency. "
+        "What H.264 would save is in the table above.",
     ]
     return "\n".join(lines) + "\n"
