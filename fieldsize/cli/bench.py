@@ -229,8 +229,8 @@ def recording(
     """recording.rrd size per minute and the sink's ms per frame for each recording option (depth PNG/raw, rates)."""
     from fieldsize.bench.recording import markdown, run_recording
 
-    input_spec, measured, quality = run_recording(input, profile, frames)
-    _emit(markdown(input_spec, profile, measured, quality, _command_line()), write)
+    input_spec, measured, quality, codecs, codec_note = run_recording(input, profile, frames)
+    _emit(markdown(input_spec, profile, measured, quality, _command_line(), codecs, codec_note), write)
 
 
 @app.command("memory")
