@@ -48,3 +48,19 @@ def test_the_bench_frame_holds_the_photos_or_a_texture(shared_data):
     with_photo, texture = bench_frame(640, 480, photos), bench_frame(640, 480, [])
     assert with_photo.color.shape == texture.color.shape == (480, 640, 3)
     assert (with_photo.color != texture.color).any()
+
+
+def test_the_command_reports_each_model_and_names_a_missing_one(shared_data, tmp_path):
+    from typer.testing import CliRunner
+
+    from conftest import assert_one_line_error
+    from fieldsize.cli.app import app
+
+    runner = CliRunner()
+    missing = runner.invoke(app, ["bench", "onnx", str(tmp_path / "nosuch.onnx")])
+    assert_one_line_error(missing, "model not found", "nosuch.onnx")
+    folder = _model(shared_data, "yolox_nano", "yolox_nano.onnx").parent
+    report = tmp_path / "onnx.md"
+    result = runner.invoke(app, ["bench", "onnx", str(folder), "-r", "1", "--write", str(report)])
+    assert result.exit_code == 0, result.output
+    assert report.read_text().count("| yolox_nano.onnx |") == 4

@@ -39,6 +39,21 @@ class OnnxTiming:
     detections: int
 
 
+def model_files(paths: list[Path]) -> list[Path]:
+    """The .onnx files named, folders searched one level deep; a path that is neither is an error."""
+    found: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            found += sorted(path.glob("*.onnx")) + sorted(path.glob("*/*.onnx"))
+        elif path.is_file():
+            found.append(path)
+        else:
+            raise FieldsizeError(f"model not found: {path}")
+    if not found:
+        raise FieldsizeError(f"no .onnx file in {', '.join(map(str, paths))}")
+    return found
+
+
 def model_plugin(model: Path) -> str:
     """The first ONNX detector plugin whose layout check accepts `model` (run whole)."""
     problems = []

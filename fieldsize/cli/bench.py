@@ -248,3 +248,25 @@ def memory(
 
     runs = run_memory(input, profile, frames, progress=lambda what: err_console.print(f"measuring {what} ..."))
     _emit(markdown(runs, input, profile, frames, _command_line()), write)
+
+
+@app.command("onnx")
+@handle_errors
+def onnx(
+    models: Annotated[list[Path], typer.Argument(
+        metavar="MODEL", help="ONNX detector files (YOLOX, Ultralytics YOLO or YOLO-seg exports), or folders of them.",
+    )],
+    photos: Annotated[Path | None, typer.Option(
+        "--photos", help="A folder of photos to fill the frames with (default: a fixed random texture).",
+    )] = None,
+    repeats: Annotated[int, typer.Option("--repeats", "-r", min=1, help="Timed calls per case (the median).")] = 5,
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """ONNX detectors on the CPU at their own input sizes, on 640x480 and 1920x1080 frames, whole and in tiles."""
+    from fieldsize.bench.onnx_speed import markdown, model_files, run_onnx_speed
+    from fieldsize.sources.folder import COLOR_SUFFIXES
+
+    files = model_files(models)
+    chosen = sorted(p for p in photos.iterdir() if p.suffix.lower() in COLOR_SUFFIXES)[:6] if photos else []
+    timings, notes = run_onnx_speed(files, chosen, repeats)
+    _emit(markdown(timings, notes, chosen, repeats, _command_line()), write)
