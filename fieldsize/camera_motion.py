@@ -55,8 +55,11 @@ class CameraPath:
 
 def reliable_centres(track: Track) -> tuple[np.ndarray, np.ndarray]:
     """Frames and camera-frame centres of the sightings whose centre can be trusted."""
-    keep = [s for s in track.sightings if not s.flags & UNRELIABLE_CENTRE and np.all(np.isfinite(s.center_mm))]
-    return np.array([s.frame for s in keep], np.int64), np.array([s.center_mm for s in keep], float).reshape(-1, 3)
+    sightings = track.sightings
+    centres = np.array([s.center_mm for s in sightings], float).reshape(-1, 3)
+    flags = np.array([s.flags for s in sightings], np.int64)
+    keep = ((flags & UNRELIABLE_CENTRE) == 0) & np.isfinite(centres).all(axis=1)
+    return np.array([s.frame for s in sightings], np.int64)[keep], centres[keep]
 
 
 def estimate_camera_path(tracks: list[Track], iterations: int = 4) -> CameraPath:

@@ -106,7 +106,8 @@ class DepthCheck:
         in_part = (int(measurements.flags[i]) | int(detections.flags[i])) & int(SEEN_IN_PART)
         if o.size_mm is not None and np.isfinite(size) and (size > o.size_mm[1] or (size < o.size_mm[0] and not in_part)):
             return Flag.NOT_FRUIT | Flag.IMPLAUSIBLE_SIZE
-        steps = _outline_steps(region, depth)
+        inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)  # for the outline's bands and the fit
+        steps = _outline_steps(region, depth, inside_px)
         if steps.size < MIN_SECTORS:
             return Flag.DEPTH_UNCHECKED
         fx = (frame.depth_intrinsics or frame.intrinsics).fx
@@ -115,7 +116,7 @@ class DepthCheck:
         step = max(o.noise_sigmas * sigma, RADIUS_SHARE * radius)
         behind = float(np.mean(steps > step))
         looks_flat = behind < o.min_behind_share and steps.size >= MIN_SECTORS_FLAT
-        curvature = _curvature(region, depth, window, frame.intrinsics, front, radius, sigma, o.noise_sigmas)
+        curvature = _curvature(inside_px, depth, window, frame.intrinsics, front, radius, sigma, o.noise_sigmas)
         largest = o.size_mm[1] if o.size_mm is not None else None
         if looks_flat and not _fruit_curvature(curvature, largest, o.noise_sigmas):
             return Flag.NOT_FRUIT | Flag.FLAT
@@ -149,7 +150,7 @@ def _band_px(radius_px: float) -> float:
     return max(3.0, BAND_SHARE * radius_px)
 
 
-def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
+def _outline_steps(region: np.ndarray, depth: np.ndarray, inside_px: np.ndarray | None = None) -> np.ndarray:
     """The depth step back across the outline (mm, positive: what lies outside is farther), one per
     angular sector around the region's centre that has depth on both sides of the outline.
 
@@ -159,14 +160,14 @@ def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
     """
     if not region.any():
         return np.zeros(0)
-    inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)
+    if inside_px is None:
+        inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)
     outside_px = cv2.distanceTransform((region == 0).astype(np.uint8), cv2.DIST_L2, 3)
     rows, cols = np.nonzero(region)
     radius_px = float(inside_px.max())
     band = _band_px(radius_px)
     inner = (inside_px >= BAND_GAP_PX) & (inside_px < BAND_GAP_PX + band) & (depth > 0)
     outer_all = (outside_px >= BAND_GAP_PX) & (outside_px < BAND_GAP_PX + band)
-    outer = outer_all & (depth > 0)
     centre = rows.mean(), cols.mean()
 
     def sectors(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -174,18 +175,21 @@ def _outline_steps(region: np.ndarray, depth: np.ndarray) -> np.ndarray:
         angle = np.arctan2(r - centre[0], c - centre[1])
         return np.minimum(((angle + np.pi) / (2 * np.pi) * SECTORS).astype(int), SECTORS - 1), depth[r, c]
 
-    outer_sector, outer_depth = sectors(outer)
+    # the outer band's pixels with depth are a subset of its pixels: their sectors are found once
+    all_sector, all_depth = sectors(outer_all)
+    has_depth = all_depth > 0
+    outer_sector, outer_depth = all_sector[has_depth], all_depth[has_depth]
     valid_share = np.bincount(outer_sector, minlength=SECTORS) / np.maximum(
-        np.bincount(sectors(outer_all)[0], minlength=SECTORS), 1)
+        np.bincount(all_sector, minlength=SECTORS), 1)
     outside = np.where(valid_share >= MIN_OUTER_VALID_SHARE, _sector_medians(outer_sector, outer_depth), np.nan)
     steps = outside - _sector_medians(*sectors(inner))
     return steps[np.isfinite(steps)]
 
 
-def _curvature(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], intrinsics: CameraIntrinsics,
+def _curvature(inside_px: np.ndarray, depth: np.ndarray, window: tuple[slice, slice], intrinsics: CameraIntrinsics,
                 front_mm: float, radius_mm: float, sigma_mm: float, k: float) -> tuple[float, float] | None:
     """How much the region's surface bulges towards the camera: (d, its standard error) in 1/mm, or None
-    where too few points have depth to fit.
+    where too few points have depth to fit. `inside_px` is the region's distance transform (0 outside it).
 
     Fits z = a + b x + c y + d (x^2 + y^2) to the region's 3D points (mm; a plane, tilted or not, is
     exactly linear there) within a radius in depth of its front (a fruit's surface cannot lie farther
@@ -197,7 +201,6 @@ def _curvature(region: np.ndarray, depth: np.ndarray, window: tuple[slice, slice
     """
     if not radius_mm > 0:
         return None
-    inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)
     slack = radius_mm + k * sigma_mm
     on_body = (depth >= front_mm - slack) & (depth <= front_mm + 1.5 * slack)
     rows, cols = np.nonzero((inside_px >= min(BAND_GAP_PX, 0.2 * float(inside_px.max()))) & on_body & (depth > 0))

@@ -16,8 +16,10 @@ gives a still camera path.
 A periodic table is due every `fusion.rewrite_every` frames, or MAX_TABLE_LAG_S seconds after the last
 one if that comes first (a slow survey's fruits.csv, which holds the last table, stays about a second
 behind its detections.csv, even after kill -9); either way the tables are spaced out so that making them
-costs at most MAX_TABLE_SHARE of a long survey's time (each one re-fuses every track so far, so it grows
-with the survey, and a long survey's tables come further apart).
+costs at most MAX_TABLE_SHARE of a long survey's time (each one solves the camera path and joins the
+fragments of every track so far, so it grows with the survey, and a long survey's tables come further
+apart). Fusing is incremental: a track whose sightings have not changed since the last table is not fused
+again, only placed on the new camera path (fusion.FusionCache).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from dataclasses import replace
 
 from fieldsize.camera_motion import CameraPath, estimate_camera_path
 from fieldsize.fruit_table import FruitTable
-from fieldsize.fusion import fuse_all, is_fruit, unverifiable
+from fieldsize.fusion import FusionCache, is_fruit, unverifiable
 from fieldsize.fusion_options import FusionOptions
 from fieldsize.protocols import Tracker
 from fieldsize.tracks import Track
@@ -52,6 +54,7 @@ class FruitStage:
         self._earliest_table = 1  # the first frame count at which the time cost lets a table be made
         self._last_table = (0, time.perf_counter())  # frame count and time when the last table was made
         self._table_clock: float | None = None  # when the last table was made, or the first frame came
+        self._fusion = FusionCache()
 
     def track(self, result: FrameResult) -> FrameResult:
         """The frame with its detections' track ids, and the fruit table when one is due after it."""
@@ -97,7 +100,7 @@ class FruitStage:
         if self.frames == 1 and options.min_sightings > 1:
             # a single frame (a photo) could size nothing: there each fruit is sized from its one sighting
             options = options.model_copy(update={"min_sightings": 1})
-        fruits = fuse_all(fruit, options, path)
+        fruits = self._fusion.fuse_all(fruit, options, path)
         self.tables += 1
         self.table_ms += (time.perf_counter() - started) * 1e3
         return FruitTable(tuple(fruits), self.frames, final, self.world,

@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import stats as scipy_stats
+from scipy.special import stdtrit
 
 from fieldsize.camera_motion import CameraPath
 from fieldsize.fruit_table import Fruit
@@ -123,7 +124,13 @@ def t_interval(values: np.ndarray, weights: np.ndarray, mean: float) -> float:
     rho = lag1_autocorrelation(r)
     independent = max(1.0, n * (1 - rho) / (1 + rho))
     # a t quantile below 2 degrees of freedom (12.7 at one) would make one bimodal track's interval useless
-    return float(scipy_stats.t.ppf(0.975, max(independent - 1, 2.0)) * math.sqrt(variance / independent))
+    return float(t_quantile_975(max(independent - 1, 2.0)) * math.sqrt(variance / independent))
+
+
+def t_quantile_975(df: float) -> float:
+    """The 97.5% quantile of Student's t with `df` degrees of freedom: scipy.stats.t.ppf(0.975, df), bit for
+    bit (it calls this), at a fiftieth of its cost and without importing scipy.stats."""
+    return stdtrit(df, 0.975)
 
 
 def relative_depth_sigma(
@@ -157,7 +164,27 @@ def quality_weights(sightings: list[Sighting], options: FusionOptions) -> np.nda
     return weights / weights.max() if weights.max() > 0 else weights
 
 
+@dataclass(frozen=True)
+class _CameraFused:
+    """A track fused in the camera frame: its fruit without a row-frame position (NaN), and what places it."""
+
+    fruit: Fruit
+    frames: np.ndarray
+    centers: np.ndarray
+    position_weights: np.ndarray
+
+    def placed(self, path: CameraPath | None) -> Fruit:
+        """The fruit positioned in the row frame of `path` (the only part of fusing that depends on it)."""
+        in_row = (path or CameraPath.still()).to_row(self.frames, self.centers)
+        row_center = tuple(huber_mean(in_row[:, k], self.position_weights) for k in range(3))
+        return replace(self.fruit, row_center_mm=row_center)  # type: ignore[arg-type]
+
+
 def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -> Fruit:
+    return _fuse_in_camera(track, options).placed(path)
+
+
+def _fuse_in_camera(track: Track, options: FusionOptions) -> _CameraFused:
     s = track.sightings
     weights = quality_weights(s, options)
     flags = np.array([x.flags for x in s], dtype=np.int64)
@@ -171,8 +198,6 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
     sized = int(used.sum()) >= options.min_sightings and not partial
     position_weights = weights if used.any() else np.isfinite(centers).all(axis=1).astype(float)
     center = tuple(huber_mean(centers[:, k], position_weights) for k in range(3))
-    in_row = (path or CameraPath.still()).to_row(np.array([x.frame for x in s]), centers)
-    row_center = tuple(huber_mean(in_row[:, k], position_weights) for k in range(3))
     world_center = None
     if all(x.world_mm is not None for x in s):
         in_world = np.array([x.world_mm for x in s], float)
@@ -205,7 +230,7 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
     elif not sized:
         fruit_flags.append("few_sightings")
     votes = Counter(x.class_name for x in s)
-    return Fruit(
+    fruit = Fruit(
         fruit_id=track.track_id,
         class_name=max(votes, key=lambda name: (votes[name], name)),
         sightings=len(s),
@@ -220,11 +245,39 @@ def fuse(track: Track, options: FusionOptions, path: CameraPath | None = None) -
         mass_g=huber_mean(mass[used], weights[used]) if sized else math.nan,
         flags=tuple(fruit_flags),
         track_ids=(track.track_id, *track.merged_ids),
-        row_center_mm=row_center,  # type: ignore[arg-type]
         world_center_mm=world_center,  # type: ignore[arg-type]
     )
+    return _CameraFused(fruit, np.array([x.frame for x in s]), centers, position_weights)
 
 
 def fuse_all(tracks: list[Track], options: FusionOptions, path: CameraPath) -> list[Fruit]:
     """Every track fused, positioned in the row frame of `path` (the fruit stage's one camera path)."""
     return [fuse(t, options, path) for t in tracks]
+
+
+class FusionCache:
+    """`fuse_all` for the fruit stage, which fuses every track again at every table: a track whose sightings
+    are the very objects they were at the last table (same id, same joined fragments, same options) keeps
+    what fusing it gave then, and only its row-frame position, which depends on the table's camera path, is
+    computed again. The same numbers as fusing afresh (tests/test_fusion_cache.py)."""
+
+    def __init__(self) -> None:
+        self._fused: dict[int, tuple[tuple[Sighting, ...], tuple[int, ...], FusionOptions, _CameraFused]] = {}
+
+    def fuse_all(self, tracks: list[Track], options: FusionOptions, path: CameraPath) -> list[Fruit]:
+        kept: dict[int, tuple[tuple[Sighting, ...], tuple[int, ...], FusionOptions, _CameraFused]] = {}
+        fruits = []
+        for track in tracks:
+            entry = self._fused.get(track.track_id)
+            if entry is None or not _unchanged(entry[0], track.sightings) or entry[1] != track.merged_ids \
+                    or entry[2] is not options:
+                entry = (tuple(track.sightings), track.merged_ids, options, _fuse_in_camera(track, options))
+            kept[track.track_id] = entry
+            fruits.append(entry[3].placed(path))
+        self._fused = kept  # tracks gone from this table (joined into another) are forgotten
+        return fruits
+
+
+def _unchanged(before: tuple[Sighting, ...], now: list[Sighting]) -> bool:
+    # identity, not equality: the cache holds the sightings it fused, so no id can be reused meanwhile
+    return len(before) == len(now) and all(a is b for a, b in zip(before, now))

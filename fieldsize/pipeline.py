@@ -4,6 +4,7 @@ with time per stage."""
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -24,6 +25,12 @@ if TYPE_CHECKING:
     from fieldsize.world import WorldFrame
 
 STAGES = ("decode", "align", "detect", "sample", "size", "track", "log")
+
+
+@functools.lru_cache(maxsize=4096)
+def _flag_names(value: int) -> tuple[str, ...]:
+    """The names of the flags set in `value`, in Flag order (a survey meets a handful of combinations)."""
+    return tuple(flag.name.lower() for flag in Flag if flag.value and value & flag.value)  # type: ignore[union-attr]
 
 
 @dataclass
@@ -71,10 +78,8 @@ class SurveyStats:
         for name in result.detections.class_name:
             self.classes[str(name)] = self.classes.get(str(name), 0) + 1
         for value in result.flags:
-            for flag in Flag:
-                if flag.value and int(value) & flag.value:
-                    key = flag.name.lower()  # type: ignore[union-attr]
-                    self.flags[key] = self.flags.get(key, 0) + 1
+            for key in _flag_names(int(value)):
+                self.flags[key] = self.flags.get(key, 0) + 1
 
     @property
     def fps(self) -> float:
@@ -206,8 +211,12 @@ def run(
     `interruptible` makes the region where the loop waits for the next frame (fieldsize.signals): a signal
     is raised there at once, and one noted while a frame was in flight is raised there, once every sink
     has the frame.
+
+    A sink with a `prepare(frame)` method is told of each frame as it arrives, before it is measured (the
+    recording starts encoding its images then, on a helper thread); it still takes the frame in `write`.
     """
     stats = stats if stats is not None else SurveyStats()
+    preparers = [prepare for prepare in (getattr(sink, "prepare", None) for sink in sinks) if prepare is not None]
     seen_source = dict(source_timings or {})
     start = time.perf_counter()
     iterator = iter(frames)
@@ -224,6 +233,8 @@ def run(
                 total = source_timings.get(stage, 0.0)
                 stats.stage_ms[stage] += total - seen_source.get(stage, 0.0)
                 seen_source[stage] = total
+        for prepare in preparers:
+            prepare(frame)
         timings: dict[str, float] = {}
         result = measuring.measure(frame, timings)
         t3 = time.perf_counter()

@@ -36,6 +36,11 @@ Rerun's own batching thresholds are set out of the way so that chunks are cut on
 failed write cuts the file back to the end of the last complete flush and raises SinkError, saying how
 many frames the file keeps.
 
+Images are encoded ahead: `prepare(frame)`, which the survey's loop calls as a frame arrives, starts its
+JPEG and PNG on a helper thread (OpenCV releases the GIL) while the frame is measured; `write` then logs
+them, in the same order and with the same bytes as when it encodes them itself (without `prepare`). An
+encoding error is raised by the `write` of that frame, as before.
+
 Rerun saves into a FIFO that `_FileRelay` copies to the real file. Why: once rerun-sdk 0.41's own
 file writer meets a write error (a full disk), every later flush, disconnect or garbage collection of
 the stream can block forever, so the process could not even exit. Through the relay Rerun never sees
@@ -44,6 +49,7 @@ the error. Without os.mkfifo (Windows) Rerun writes the file itself.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import select
@@ -51,6 +57,7 @@ import tempfile
 import threading
 import uuid
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Literal
@@ -97,6 +104,10 @@ TARGET_POINTS = "world/calibration/target"
 TARGET_IMAGE_POINTS = "world/camera/image/target"
 TARGET_ROI = "world/camera/image/roi"
 FALLBACK_RADIUS_M = 0.005  # for a fruit whose width is unknown
+
+
+# A survey's detections carry a handful of distinct flag combinations; naming one walks every Flag.
+_describe_flags = functools.lru_cache(maxsize=4096)(Flag.describe)
 
 
 def box_label(class_name: str, height_mm: float, width_mm: float, track_id: int = -1) -> str:
@@ -262,6 +273,8 @@ class RerunSink:
         self.frames_written = 0  # logged to the stream; on disk after the next flush or close
         self.frames_flushed = 0  # on disk
         self._camera_logged = False
+        self._encoder: ThreadPoolExecutor | None = None  # started by the first `prepare`
+        self._ahead: tuple[Frame, int, Future[np.ndarray] | None, Future[bytes] | None] | None = None
         self._relay: _FileRelay | None = None
         try:
             if hasattr(os, "mkfifo"):
@@ -295,20 +308,40 @@ class RerunSink:
             **kwargs,  # type: ignore[arg-type]
         )
 
+    def prepare(self, frame: Frame) -> None:
+        """Start encoding the images of `frame`, the next frame to be written, on a helper thread."""
+        self._ahead = None
+        if self._rec is None:
+            return
+        n = self.frames_written
+        color = n % self.color_every == 0
+        png = self.log_depth and n % self.depth_every == 0 and self.depth_format == "png"
+        if not (color or png):
+            return
+        if self._encoder is None:
+            self._encoder = ThreadPoolExecutor(1, thread_name_prefix="fieldsize-rrd-encode")
+        encoder = self._encoder
+        self._ahead = (frame, n, encoder.submit(self._jpeg, frame.color) if color else None,
+                       encoder.submit(self._png, frame.depth) if png else None)
+
     def write(self, result: FrameResult) -> None:
         rec = self._require_open()
         frame = result.frame
+        n = self.frames_written
+        ahead, self._ahead = self._ahead, None
+        if ahead is None or ahead[0] is not frame or ahead[1] != n:
+            ahead = (frame, n, None, None)  # not prepared: encoded here
         if not self._camera_logged:
             self._log_camera(rec, frame)
         rec.set_time("frame", sequence=frame.index)
         rec.set_time("time", duration=frame.timestamp_s)
-        n = self.frames_written
         if n % self.color_every == 0:
-            rec.log(COLOR, rr.EncodedImage(contents=self._jpeg(frame.color), media_type="image/jpeg"))
+            jpeg = ahead[2].result() if ahead[2] is not None else self._jpeg(frame.color)
+            rec.log(COLOR, rr.EncodedImage(contents=jpeg, media_type="image/jpeg"))
         else:  # the media type alone: the viewer holds the last image, and the frame still has a colour row
             rec.log(COLOR, rr.EncodedImage.from_fields(media_type="image/jpeg"))
         if self.log_depth and n % self.depth_every == 0:
-            rec.log(DEPTH, self._depth_image(frame))
+            rec.log(DEPTH, self._depth_image(frame, ahead[3].result() if ahead[3] is not None else None))
         self._log_measurements(rec, result)
         self.frames_written += 1
         if self.frames_written - self.frames_flushed >= self.flush_every:
@@ -393,14 +426,19 @@ class RerunSink:
             raise SinkError(f"cannot write {self.path}: JPEG encoding of a colour frame failed")
         return buf
 
-    def _depth_image(self, frame: Frame) -> rr.DepthImage | rr.EncodedDepthImage:
+    def _png(self, depth: np.ndarray) -> bytes:
+        ok, buf = cv2.imencode(".png", np.ascontiguousarray(depth, dtype=np.uint16), PNG_PARAMS)
+        if not ok:
+            raise SinkError(f"cannot write {self.path}: PNG encoding of a depth frame failed")
+        return buf.tobytes()
+
+    def _depth_image(self, frame: Frame, png: bytes | None = None) -> rr.DepthImage | rr.EncodedDepthImage:
+        """The frame's depth image; `png`, where given, is its PNG encoded ahead."""
         meter = 1.0 / frame.depth_scale
         if self.depth_format == "raw":
             return rr.DepthImage(frame.depth, meter=meter)
-        ok, buf = cv2.imencode(".png", np.ascontiguousarray(frame.depth, dtype=np.uint16), PNG_PARAMS)
-        if not ok:
-            raise SinkError(f"cannot write {self.path}: PNG encoding of a depth frame failed")
-        return rr.EncodedDepthImage(blob=buf.tobytes(), media_type="image/png", meter=meter)
+        blob = png if png is not None else self._png(frame.depth)
+        return rr.EncodedDepthImage(blob=blob, media_type="image/png", meter=meter)
 
     def _log_camera(self, rec: rr.RecordingStream, frame: Frame) -> None:
         k = frame.intrinsics
@@ -436,7 +474,7 @@ class RerunSink:
                 width_mm=pa.array(meas.width_mm, pa.float64()),
                 depth_mm=pa.array(result.samples.depth_mm, pa.float64()),
                 confidence=pa.array(det.confidence, pa.float64()),
-                flags=pa.array([Flag.describe(int(f)) for f in result.flags], pa.string()),
+                flags=pa.array([_describe_flags(int(f)) for f in result.flags], pa.string()),
                 track_id=pa.array(np.asarray(track_ids, np.int64), pa.int64()),
                 **world,
             ),
@@ -480,6 +518,10 @@ class RerunSink:
 
     def _finish(self, rec: rr.RecordingStream) -> None:
         """Disconnect (Rerun writes its footer, which allows random access) and close the file."""
+        self._ahead = None
+        if self._encoder is not None:
+            self._encoder.shutdown(wait=True, cancel_futures=True)  # at most one frame's images in progress
+            self._encoder = None
         if self._relay is None:
             rec.disconnect()
             return

@@ -124,17 +124,20 @@ def _outline_edges(
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-9)
     on_border = (p[:, 0] <= 0) | (p[:, 1] <= 0) | (p[:, 0] >= w - 1) | (p[:, 1] >= h - 1)
 
-    def depth_at(points: np.ndarray) -> np.ndarray:
-        q = np.rint(points).astype(np.intp)
-        return depth[np.clip(q[:, 1], 0, h - 1), np.clip(q[:, 0], 0, w - 1)] * mm_per_unit
-
-    inside = depth_at(p - step_px * normal)
+    # The depth a step in and one to three steps out along each normal, looked up in one go
+    # (p + (-s) n is exactly p - s n).
+    offsets = (np.array([-1.0, 1.0, 2.0, 3.0]) * step_px)[:, None, None]
+    q = np.rint(p + offsets * normal).astype(np.intp)
+    rows = np.minimum(np.maximum(q[..., 1], 0), h - 1)
+    cols = np.minimum(np.maximum(q[..., 0], 0), w - 1)
+    looked_up = depth[rows, cols] * mm_per_unit
+    inside = looked_up[0]
     nearer = np.zeros(len(p), bool)
     continues = inside > 0
     # Look a few pixels out, past the mixed pixels at the edge itself. A surface that runs on does so for
     # CONTINUES_STEPS steps; a stereo camera's fattened edge carries the fruit's depth a pixel or two only.
-    for k in (1.0, 2.0, 3.0):
-        beyond = depth_at(p + k * step_px * normal)
+    for step, k in enumerate((1.0, 2.0, 3.0), 1):
+        beyond = looked_up[step]
         nearer |= (beyond > 0) & (beyond < fruit_mm - tol_mm)
         if k <= CONTINUES_STEPS:
             continues &= (beyond > 0) & (np.abs(beyond - inside) < k * CONTINUES_MM)
