@@ -25,6 +25,16 @@ def stereo_sigma_mm(z_mm: np.ndarray, focal_px: float, baseline_mm: float, subpi
     return z_mm * z_mm * (subpixel_px / (focal_px * baseline_mm))
 
 
+def finite_median(values: np.ndarray) -> float:
+    """np.median of a 1-D array without NaN: the same value, at a fraction of the cost on the few thousand pixels
+    of a part (np.median's checks and dispatch cost more than its partition)."""
+    n = values.size
+    half = n // 2
+    if n % 2:
+        return float(np.partition(values, half)[half])
+    return float(np.partition(values, (half - 1, half))[half - 1 : half + 1].mean())
+
+
 def _nearest_filled(depth_mm: np.ndarray, source: np.ndarray) -> np.ndarray:
     """`depth_mm` where `source` is set, elsewhere the value of the nearest `source` pixel."""
     # With DIST_LABEL_PIXEL every zero pixel of the input gets its own label, in raster order.
@@ -65,33 +75,29 @@ def _cut(steps: list[tuple[np.ndarray, np.ndarray]], shape: tuple[int, int]) -> 
     return cut
 
 
-def _shifted(labels: np.ndarray, axis: int, k: int) -> np.ndarray:
-    """labels[i + k] along `axis` at every i (0 past the border)."""
-    out = np.zeros_like(labels)
-    n = labels.shape[axis]
-    if abs(k) >= n:
-        return out
-    src = [slice(None), slice(None)]
-    dst = [slice(None), slice(None)]
-    src[axis], dst[axis] = (slice(k, None), slice(None, n - k)) if k > 0 else (slice(None, n + k), slice(-k, None))
-    out[tuple(dst)] = labels[tuple(src)]
+def _labels_at(labels: np.ndarray, rows: np.ndarray, cols: np.ndarray, axis: int, k: int) -> np.ndarray:
+    """labels at (rows, cols) moved k pixels along `axis` (0 past the border)."""
+    at = (rows if axis == 0 else cols) + k
+    inside = (at >= 0) & (at < labels.shape[axis])
+    out = np.zeros(len(at), labels.dtype)
+    out[inside] = labels[at[inside], cols[inside]] if axis == 0 else labels[rows[inside], at[inside]]
     return out
 
 
 def _occlusion_steps(steps: list[tuple[np.ndarray, np.ndarray]], labels: np.ndarray, n: int) -> np.ndarray:
     """counts[i, j]: steps from a pixel of part i straight onto part j behind it (across a cut line 1-2 pixels
     wide). A stalk lying across one fruit has the fruit behind it on both sides, but its two sides never step
-    onto each other."""
+    onto each other. Only the step pixels are looked at."""
     counts = np.zeros((n + 1, n + 1), np.int64)
     for axis, (a_far, b_far) in enumerate(steps):
-        lo = [slice(None), slice(None)]
-        lo[axis] = slice(None, -1)
-        lo = tuple(lo)
         for far, near_shift, beyond in ((b_far, 0, (2, 3)), (a_far, 1, (-1, -2))):
-            near = _shifted(labels, axis, near_shift)[lo]
-            behind = np.where(_shifted(labels, axis, beyond[0]) > 0, _shifted(labels, axis, beyond[0]),
-                              _shifted(labels, axis, beyond[1]))[lo]
-            hit = far & (near > 0) & (behind > 0) & (near != behind)
+            rows, cols = np.nonzero(far)
+            if not rows.size:
+                continue
+            near = _labels_at(labels, rows, cols, axis, near_shift)
+            first = _labels_at(labels, rows, cols, axis, beyond[0])
+            behind = np.where(first > 0, first, _labels_at(labels, rows, cols, axis, beyond[1]))
+            hit = (near > 0) & (behind > 0) & (near != behind)
             np.add.at(counts, (near[hit], behind[hit]), 1)
     return counts
 
@@ -109,21 +115,38 @@ def _borders(owner: np.ndarray, near_enough: np.ndarray, n: int) -> np.ndarray:
     return counts + counts.T
 
 
-def _compactness(part: np.ndarray) -> float:
+def _compactness(part: np.ndarray, offset: tuple[int, int] = (0, 0)) -> float:
     """Area / area of the smallest enclosing circle: about 1 for a fruit seen whole, 0.5 for half a fruit, small
-    for a stalk."""
+    for a stalk. `offset` (x, y): where `part`, a crop, lies in the mask (the circle is found in the mask's
+    coordinates, so a crop gives exactly the whole mask's value)."""
     points = cv2.findNonZero(part.view(np.uint8))
+    if offset != (0, 0):
+        points = points + np.array(offset, points.dtype)
     _, radius = cv2.minEnclosingCircle(points)
     return float(part.sum()) / (np.pi * max(radius, 0.5) ** 2)
 
 
-def _nearest_owner(parts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every pixel's nearest labelled pixel's label, and the distance to it."""
-    kept = parts > 0
+def _box(stats: np.ndarray, k: int) -> tuple[slice, slice]:
+    """The rows and columns of component k's bounding box (connectedComponentsWithStats' stats)."""
+    x, y, w, h = (int(v) for v in stats[k, :4])
+    return slice(y, y + h), slice(x, x + w)
+
+
+def _nearest_labelled(kept: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every pixel's nearest set pixel of `kept` (1-based, in raster order), and the distance to it."""
     dist, nearest = cv2.distanceTransformWithLabels(
         (~kept).view(np.uint8), cv2.DIST_L2, 5, labelType=cv2.DIST_LABEL_PIXEL
     )
-    return parts[kept][nearest - 1], dist
+    return nearest, dist
+
+
+def _nearest_owner(parts: np.ndarray, nearest: tuple[np.ndarray, np.ndarray] | None = None,
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Every pixel's nearest labelled pixel's label, and the distance to it. `nearest`: `_nearest_labelled` of
+    parts > 0, where already known (relabelling parts leaves it as it is)."""
+    kept = parts > 0
+    index, dist = _nearest_labelled(kept) if nearest is None else nearest
+    return parts[kept][index - 1], dist
 
 
 def split_at_depth_edges(
@@ -157,7 +180,7 @@ def split_at_depth_edges(
     part than the largest fruit's radius: background seen around a fruit belongs to no part, and a single
     fruit merged with such background comes back alone. Returns [mask] when there is nothing to cut.
     """
-    if mask.sum() < 2 * min_area_px:
+    if np.count_nonzero(mask) < 2 * min_area_px:
         return [mask]
     valid = mask & np.isfinite(depth_mm) & (depth_mm > 0)
     if not valid.any():
@@ -175,23 +198,28 @@ def split_at_depth_edges(
     # A fruit's part is big and thick; a stalk in front of a fruit is cut out as a thin strip, which is not.
     min_thickness = 0.5 * np.sqrt(min_area_px / np.pi)
     thickness = cv2.distanceTransform(inside, cv2.DIST_L2, 3)
-    peak = np.zeros(n, np.float32)
-    np.maximum.at(peak, labels[inside > 0], thickness[inside > 0])
-    lut = np.zeros(n, np.int32)
-    cores = [k for k in big if peak[k] >= min_thickness and _compactness(labels == k) >= min_compactness]
+    # Each part's pixels are taken from its own box: the same pixels, in the same order, as from the whole mask.
+    boxes = {int(k): _box(stats, k) for k in big}
+    own = {k: labels[b] == k for k, b in boxes.items()}
+    cores = [k for k, b in boxes.items() if thickness[b][own[k]].max() >= min_thickness
+             and _compactness(own[k], (b[1].start, b[0].start)) >= min_compactness]
     if not cores:
         return [mask]
+    lut = np.zeros(n, np.int32)
     lut[cores] = np.arange(1, len(cores) + 1)
-    core_z = np.array([0.0] + [float(np.median(z[labels == k])) for k in cores])
+    core_z = np.array([0.0] + [finite_median(z[boxes[k]][own[k]]) for k in cores])
     if len(cores) == 1 and np.count_nonzero(mask & (z > core_z[1] + max_fruit_mm / 2)) < min_area_px:
         return [mask]  # one fruit, and no background behind it worth cutting away
-    parts = _join_across_stalks(lut[labels], len(cores), steps, reach_px=2 * min_thickness,
-                                min_fraction=min_occluding_fraction, core_z=core_z, max_gap_mm=max_fruit_mm / 2)
+    parts = lut[labels]
+    nearest = _nearest_labelled(parts > 0)
+    parts = _join_across_stalks(parts, len(cores), steps, reach_px=2 * min_thickness,
+                                min_fraction=min_occluding_fraction, core_z=core_z, max_gap_mm=max_fruit_mm / 2,
+                                nearest=nearest)
     n_parts = int(parts.max())
-    owner, away_px = _nearest_owner(parts)
+    owner, away_px = _nearest_owner(parts, nearest)
     part_z = np.zeros(n_parts + 1)
     for k in range(1, n_parts + 1):
-        part_z[k] = float(np.median(z[parts == k]))
+        part_z[k] = finite_median(z[parts == k])
     # A leftover pixel far behind its nearest part belongs to the nearest part at about its depth (a cut line
     # between two fruit), if there is one; else it is background seen around the fruit, and no part's.
     # A rim a few pixels wide is the fruit's own edge seen with the depth of what lies behind it (stereo edges
@@ -215,15 +243,17 @@ def split_at_depth_edges(
 
 def _join_across_stalks(parts: np.ndarray, n: int, steps: list[tuple[np.ndarray, np.ndarray]], reach_px: float,
                         min_fraction: float, core_z: np.ndarray | None = None,
-                        max_gap_mm: float = np.inf) -> np.ndarray:
+                        max_gap_mm: float = np.inf, nearest: tuple[np.ndarray, np.ndarray] | None = None,
+                        ) -> np.ndarray:
     """Relabel `parts` (1..n) so that neighbours with no occluding step along most of their border share a label,
     unless their median depths (`core_z`, indexed by label) differ by more than `max_gap_mm`.
 
-    Neighbours are parts whose nearest-part regions touch within `reach_px` of both.
+    Neighbours are parts whose nearest-part regions touch within `reach_px` of both (`nearest`: see
+    `_nearest_owner`).
     """
     if n < 2:
         return parts
-    owner, dist = _nearest_owner(parts)
+    owner, dist = _nearest_owner(parts, nearest)
     border = _borders(owner, dist <= reach_px, n)
     occluding = _occlusion_steps(steps, parts, n)
     occluding = occluding + occluding.T

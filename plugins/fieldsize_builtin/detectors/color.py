@@ -44,6 +44,7 @@ from fieldsize_builtin.detectors._depth_split import (
     D435_BASELINE_MM,
     D435_FOCAL_PX,
     D435_SUBPIXEL_PX,
+    finite_median,
     split_at_depth_edges,
 )
 
@@ -110,6 +111,46 @@ class _Component:
     solidity: float
 
 
+_Labels = tuple[int, np.ndarray, np.ndarray]  # connectedComponentsWithStats' count, labels and stats
+
+
+def _label(mask: np.ndarray) -> _Labels:
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=cv2.CV_32S)
+    return n, labels, stats
+
+
+@dataclass(frozen=True)
+class _Window:
+    """The part of the working mask (rows y0:y1, columns x0:x1 of `mask_shape`) that holds every candidate pixel
+    with a margin around them."""
+
+    x0: int
+    y0: int
+    x1: int
+    y1: int
+    mask_shape: tuple[int, int]
+
+    @staticmethod
+    def around(strong: np.ndarray, weak: np.ndarray | None, margin_px: int) -> _Window | None:
+        """The set pixels' bounding box, `margin_px` wider on every side within the mask; None when none is set.
+
+        The box starts on even rows and columns: OpenCV numbers components in the raster order of 2x2
+        pixel blocks, which a crop keeps only where its blocks are the frame's.
+        """
+        boxes = [b for b in (cv2.boundingRect(m) for m in (strong, weak) if m is not None) if b[2] > 0]
+        if not boxes:
+            return None
+        h, w = strong.shape
+        x0 = max(0, min(b[0] for b in boxes) - margin_px) // 2 * 2
+        y0 = max(0, min(b[1] for b in boxes) - margin_px) // 2 * 2
+        x1 = min(w, max(b[0] + b[2] for b in boxes) + margin_px)
+        y1 = min(h, max(b[1] + b[3] for b in boxes) + margin_px)
+        return _Window(x0, y0, x1, y1, (h, w))
+
+    def crop(self, image: np.ndarray) -> np.ndarray:
+        return image[self.y0 : self.y1, self.x0 : self.x1]
+
+
 def _open_line(mask: np.ndarray, length: int, axis: int) -> np.ndarray:
     """Remove the runs of set pixels shorter than `length` along `axis` (1: rows, 0: columns).
 
@@ -160,12 +201,25 @@ def chroma_pass(lab_pixels: np.ndarray, min_chroma: float | None, min_ratio: flo
     a* and b* alike by f^(1/3) (CIE 1976 above L* = 8), so the ratio C* / (L* + 16) is the same in sun and
     shade: it tells a dark-orange brown from a shaded orange fruit, which a fixed C* threshold cannot.
     """
+    return _chroma_passes(lab_pixels, min_chroma, (min_ratio,))[0]
+
+
+def _chroma_passes(lab_pixels: np.ndarray, min_chroma: float | None,
+                   ratios: tuple[float | None, ...]) -> list[np.ndarray]:
+    """`chroma_pass` for several minimum ratios, the chroma computed once."""
     pixels = lab_pixels.reshape(-1, 3).astype(np.float32)
     chroma = np.hypot(pixels[:, 1] - 128.0, pixels[:, 2] - 128.0)
-    limit = np.full(len(pixels), 0.0 if min_chroma is None else float(min_chroma), np.float32)
-    if min_ratio is not None:
-        limit = np.maximum(limit, (pixels[:, 0] * np.float32(100.0 / 255.0) + 16.0) * np.float32(min_ratio))
-    return chroma >= limit
+    floor = np.full(len(pixels), 0.0 if min_chroma is None else float(min_chroma), np.float32)
+    lightness = None
+    out = []
+    for ratio in ratios:
+        limit = floor
+        if ratio is not None:
+            if lightness is None:
+                lightness = pixels[:, 0] * np.float32(100.0 / 255.0) + 16.0
+            limit = np.maximum(floor, lightness * np.float32(ratio))
+        out.append(chroma >= limit)
+    return out
 
 
 def chroma_mask(lab: np.ndarray, min_chroma: float | None, min_ratio: float | None) -> np.ndarray:
@@ -177,12 +231,14 @@ def _chroma_candidates(rgb: np.ndarray, candidates: np.ndarray, min_chroma: floa
                        *ratios: float | None) -> list[np.ndarray]:
     """The candidates (uint8 mask) that pass the chroma rule, one mask per minimum ratio; Lab is computed
     for them alone, once."""
-    where = np.flatnonzero(candidates)
     outs = [np.zeros(candidates.shape, np.uint8) for _ in ratios]
-    if where.size:
-        lab = cv2.cvtColor(np.ascontiguousarray(rgb.reshape(-1, 3)[where]).reshape(-1, 1, 3), cv2.COLOR_RGB2Lab)
-        for out, ratio in zip(outs, ratios):
-            out.reshape(-1)[where[chroma_pass(lab, min_chroma, ratio)]] = 255
+    points = cv2.findNonZero(candidates)  # (x, y) in raster order, many times faster than np.nonzero on uint8
+    if points is None:
+        return outs
+    cols, rows = points.reshape(-1, 2).T
+    lab = cv2.cvtColor(rgb[rows, cols].reshape(-1, 1, 3), cv2.COLOR_RGB2Lab)
+    for out, passed in zip(outs, _chroma_passes(lab, min_chroma, ratios)):
+        out[rows[passed], cols[passed]] = 255
     return outs
 
 
@@ -302,7 +358,7 @@ def _two_bulges(depth_mm: np.ndarray, line: np.ndarray, a: np.ndarray, b: np.nda
         y, x = int(round(c[1])), int(round(c[0]))
         patch = depth_mm[max(y - r, 0) : y + r + 1, max(x - r, 0) : x + r + 1]
         valid = patch[np.isfinite(patch) & (patch > 0)]
-        return float(np.median(valid)) if valid.size else math.nan
+        return finite_median(valid) if valid.size else math.nan
 
     z_a, z_b = around(a), around(b)
     along = depth_mm[line[:, 1], line[:, 0]].astype(np.float64)
@@ -338,13 +394,25 @@ def _solidity_behind(parts: list[np.ndarray], depth_mm: np.ndarray) -> list[floa
     """Each depth part's solidity counting the nearer parts' pixels inside its convex hull as its own: a crescent
     peeking out behind another fruit is one fruit, not two touching."""
     valid = np.isfinite(depth_mm) & (depth_mm > 0)
-    z = [float(np.median(depth_mm[p & valid])) if (p & valid).any() else np.inf for p in parts]
+    z = []
+    for p in parts:
+        seen = p & valid
+        z.append(finite_median(depth_mm[seen]) if seen.any() else np.inf)
+    # The parts strictly nearer than each, gathered front to back (parts at one depth are not nearer than
+    # each other).
+    nearer_than: dict[float, np.ndarray] = {}
+    union = np.zeros(depth_mm.shape, bool)
+    for zp in sorted(set(z)):
+        nearer_than[zp] = union.copy()
+        for q, zq in zip(parts, z):
+            if zq == zp:
+                union |= q
     out = []
     for p, zp in zip(parts, z):
         hull = np.zeros(p.shape, np.uint8)
         cv2.fillConvexPoly(hull, cv2.convexHull(cv2.findNonZero(p.view(np.uint8))), 1)
-        nearer = np.logical_or.reduce([q for q, zq in zip(parts, z) if zq < zp] + [p])
-        out.append(min(1.0, float((nearer & (hull > 0)).sum()) / max(int(hull.sum()), 1)))
+        covered = np.count_nonzero((nearer_than[zp] | p) & hull.view(bool))
+        out.append(min(1.0, float(covered) / max(cv2.countNonZero(hull), 1)))
     return out
 
 
@@ -560,6 +628,7 @@ class ColorDetector:
         self._chroma_bounds = self._lab_chroma_bounds()
         self._set_scale(float(config.downscale))
         self._area_scale = 1.0
+        self._set_weak_kernels()
         self._fx: float | None = None
         self._warned_cap = False
 
@@ -572,6 +641,20 @@ class ColorDetector:
         self._otsu_context = _ellipse_kernel(_OTSU_CONTEXT_PX / s)
         self._stalk_px = round(config.stalk_filter_px / s)
         self._hole_limit_px = None if config.fill_holes_px is None else config.fill_holes_px / (s * s)
+
+    def _set_weak_kernels(self) -> None:
+        """The weak tier's kernels for this frame's scale and area scale."""
+        smallest_radius = math.sqrt(self.config.min_area_px * self._area_scale / math.pi) / self._scale
+        self._weak_opening = _ellipse_kernel(max(smallest_radius, 3.0))
+        margin = max(self.config.close_px, self.config.open_px, 3) / self._scale
+        self._claim_margin = _ellipse_kernel(2 * margin + 1)
+
+    def _window_margin_px(self) -> int:
+        """A margin around the candidates beyond which no cleaning step reaches (twice the sum of every kernel's
+        radius, in working-mask pixels): outside it the masks stay empty, so cropping to it changes nothing."""
+        kernels = [k for k in (self._open, self._close, self._weak_opening, self._claim_margin) if k is not None]
+        reach = sum(k.shape[0] // 2 for k in kernels) + (self._stalk_px + 1 if self._stalk_px >= 2 else 0)
+        return 2 * reach + 2
 
     def _working_scale(self, shape: tuple[int, int]) -> float:
         """How many times smaller than the frame the colour mask is made: `downscale`, or more for a large frame."""
@@ -630,33 +713,34 @@ class ColorDetector:
             mask &= cv2.inRange(lab, *self._chroma_bounds)
         return mask
 
-    def _weak_only(self, weak: np.ndarray, strong: np.ndarray, full_shape: tuple[int, int]) -> np.ndarray:
+    def _weak_only(self, weak: np.ndarray, strong: np.ndarray, strong_labels: _Labels,
+                   pixel_area: float) -> np.ndarray:
         """The (cleaned) weak-colour mask less the fruit-colour blobs large enough to be detections and a margin
         around them: a fruit found by its colour is never found again by its paler rim, while a pale fruit
-        touching it is still offered on its own."""
-        smallest_radius = math.sqrt(self.config.min_area_px * self._area_scale / math.pi) / self._scale
-        opening = _ellipse_kernel(max(smallest_radius, 3.0))
-        rest = cv2.morphologyEx(cv2.subtract(weak, strong), cv2.MORPH_OPEN, opening)
+        touching it is still offered on its own. `strong_labels` are the components of `strong`; `pixel_area`
+        is the frame area of one mask pixel."""
+        rest = cv2.morphologyEx(cv2.subtract(weak, strong), cv2.MORPH_OPEN, self._weak_opening)
         if not rest.any():  # nothing pale enough to be a fruit of its own: the common case, kept cheap
             return rest
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(strong, connectivity=8, ltype=cv2.CV_32S)
-        pixel_area = (full_shape[0] / strong.shape[0]) * (full_shape[1] / strong.shape[1])
+        _, labels, stats = strong_labels
         large = stats[:, cv2.CC_STAT_AREA] * pixel_area >= self.config.min_area_px * self._area_scale
         large[0] = False
         if not large.any():
-            return cv2.morphologyEx(weak, cv2.MORPH_OPEN, opening)
+            return cv2.morphologyEx(weak, cv2.MORPH_OPEN, self._weak_opening)
         kept = large[labels]  # the blobs that are detections of their own
         claimed = fill_holes(kept.view(np.uint8) * np.uint8(255), None)
-        margin = max(self.config.close_px, self.config.open_px, 3) / self._scale
-        claimed = cv2.dilate(claimed, _ellipse_kernel(2 * margin + 1))
+        claimed = cv2.dilate(claimed, self._claim_margin)
         # What is left of a pale rim is a thin ring: an opening as wide as the smallest fruit's radius
         # removes it and keeps a pale fruit. A wider rim would close, holes filled, into that fruit again.
-        rest = cv2.morphologyEx(cv2.subtract(weak, claimed), cv2.MORPH_OPEN, opening)
+        rest = cv2.morphologyEx(cv2.subtract(weak, claimed), cv2.MORPH_OPEN, self._weak_opening)
+        if not rest.any():
+            return rest
         n_rest, rest_labels = cv2.connectedComponents(fill_holes(rest, None), connectivity=8, ltype=cv2.CV_32S)
         encloses = np.zeros(n_rest, bool)
         encloses[rest_labels[kept]] = True
         encloses[0] = False
-        rest[encloses[rest_labels]] = 0
+        if encloses.any():
+            rest[encloses[rest_labels]] = 0
         return rest
 
     def _clean(self, mask: np.ndarray) -> np.ndarray:
@@ -706,12 +790,18 @@ class ColorDetector:
         return out
 
     def _components(
-        self, mask: np.ndarray, full_shape: tuple[int, int], depth: np.ndarray | None = None,
-        mm_per_unit: float = 1.0,
+        self, mask: np.ndarray, window: _Window, full_shape: tuple[int, int], depth: np.ndarray | None = None,
+        mm_per_unit: float = 1.0, labelled: _Labels | None = None,
     ) -> list[_Component]:
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8, ltype=cv2.CV_32S)
+        """The detections among the blobs of `mask`, the window's part of the working mask (`labelled`: its
+        components, when already found); `depth` is the window's too."""
+        if labelled is None:
+            if not mask.any():
+                return []
+            labelled = _label(mask)
+        _, labels, stats = labelled
         h, w = full_shape
-        sy, sx = h / mask.shape[0], w / mask.shape[1]
+        sy, sx = h / window.mask_shape[0], w / window.mask_shape[1]
         area = stats[1:, cv2.CC_STAT_AREA] * (sx * sy)
         low, high = self.config.min_area_px * self._area_scale, self.config.max_area_px * self._area_scale
         # Too large a blob may be fruit merged with fruit-coloured background that depth can cut away: with
@@ -730,6 +820,7 @@ class ColorDetector:
             roi_depth = None if depth is None else depth[y : y + bh, x : x + bw] * np.float32(mm_per_unit)
             whole = roi.astype(bool)
             parts = self._split(whole, roi_depth, solidity, max(sx, sy))
+            x, y = x + window.x0, y + window.y0  # from here on in the working mask's coordinates
             if len(parts) > 1 or parts[0] is not whole:  # split, or background behind one fruit trimmed off
                 out.extend(self._part(part, x, y, sx, sy, full_shape) for part in parts
                            if part.sum() * (sx * sy) <= high)
@@ -777,13 +868,22 @@ class ColorDetector:
         if s > 1:
             rgb = cv2.resize(rgb, (max(1, int(w / s)), max(1, int(h / s))), interpolation=cv2.INTER_AREA)
         strong, weak = self._colour_masks(rgb)
-        mask = self._clean(strong)
-        depth = self._depth(frame, mask.shape)
-        components = self._components(mask, (h, w), depth, frame.depth_mm_per_unit)
+        self._set_weak_kernels()
+        window = _Window.around(strong, weak, self._window_margin_px())
+        if window is None:  # no candidate pixel: nothing to clean or label
+            return Detections.empty()
+        # Cleaning and labelling see only the candidates' box with a margin wider than what the morphology
+        # reaches: outside it the masks stay empty, and the results inside are those of the whole frame.
+        mask = self._clean(window.crop(strong))
+        depth = self._depth(frame, window.mask_shape)
+        depth = None if depth is None else window.crop(depth)
+        labelled = _label(mask)
+        components = self._components(mask, window, (h, w), depth, frame.depth_mm_per_unit, labelled)
         weak_components: list[_Component] = []
         if weak is not None and frame.depth.any():
-            weak_only = self._weak_only(self._clean(weak), mask, (h, w))
-            weak_components = self._components(weak_only, (h, w), depth, frame.depth_mm_per_unit)
+            pixel_area = (h / window.mask_shape[0]) * (w / window.mask_shape[1])
+            weak_only = self._weak_only(self._clean(window.crop(weak)), mask, labelled, pixel_area)
+            weak_components = self._components(weak_only, window, (h, w), depth, frame.depth_mm_per_unit)
         cap = self.config.max_detections
         if cap is not None and len(components) + len(weak_components) > cap:
             if not self._warned_cap:
