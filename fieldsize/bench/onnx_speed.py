@@ -31,10 +31,10 @@ TILINGS = ("off", "auto")
 class OnnxTiming:
     model: str
     plugin: str
-    input_hw: tuple[int, int]
+    input_hw: tuple[int, int] | None
     frame_wh: tuple[int, int]
     tiles: str
-    passes: int  # network runs per frame: 1 whole, or the tiles (and the whole-frame pass)
+    passes: int | None  # network runs per frame: 1 whole, or the tiles (and the whole-frame pass)
     ms: float  # median detect() time per frame
     detections: int
 
@@ -86,12 +86,31 @@ def bench_frame(width: int, height: int, photos: list[Path]) -> Frame:
     return Frame(0, 0.0, rgb, np.zeros((height, width), np.uint16), 0.001, intrinsics)
 
 
-def _passes(detector: object, frame: Frame) -> int:
-    from fieldsize_builtin.detectors import _tiles  # the plugin's own plan: how many network runs
+def network_passes(detector: object, frame: Frame) -> int | None:
+    """How many times one detect(frame) runs the network (1 whole; the tiles and the whole-frame pass),
+    counted on the onnxruntime session the detector holds (None where it holds none we can see)."""
+    session = getattr(getattr(detector, "model", None), "session", None)
+    if session is None:
+        return None
+    calls = 0
+    run = session.run
 
-    config = detector.config  # type: ignore[attr-defined]
-    plan = _tiles.plan(config.tiles, frame.shape, detector.model.input_hw)  # type: ignore[attr-defined]
-    return 1 if plan is None else len(plan[0]) + int(plan[1])
+    def counted(*args: object, **kwargs: object) -> object:
+        nonlocal calls
+        calls += 1
+        return run(*args, **kwargs)
+
+    session.run = counted
+    try:
+        detector.detect(frame)  # type: ignore[attr-defined]
+    finally:
+        del session.run  # the class's own method again
+    return calls
+
+
+def _input_hw(detector: object) -> tuple[int, int] | None:
+    size = getattr(getattr(detector, "model", None), "input_hw", None)
+    return None if size is None else (int(size[0]), int(size[1]))
 
 
 def time_detector(detector: object, frame: Frame, repeats: int) -> tuple[float, int]:
@@ -119,8 +138,8 @@ def run_onnx_speed(models: list[Path], photos: list[Path], repeats: int = 5) -> 
             for width, height in FRAME_SIZES:
                 frame = bench_frame(width, height, photos)
                 ms, found = time_detector(detector, frame, repeats)
-                out.append(OnnxTiming(model.name, plugin, tuple(detector.model.input_hw), (width, height), tiles,  # type: ignore[attr-defined]
-                                      _passes(detector, frame), ms, found))
+                out.append(OnnxTiming(model.name, plugin, _input_hw(detector), (width, height), tiles,  # type: ignore[attr-defined]
+                                      network_passes(detector, frame), ms, found))
     return out, notes
 
 
@@ -140,8 +159,8 @@ def markdown(timings: list[OnnxTiming], notes: list[str], photos: list[Path], re
     for t in timings:
         ratio = t.ms / whole[(t.model, t.frame_wh)] if whole.get((t.model, t.frame_wh)) else float("nan")
         lines.append(
-            f"| {t.model} | {t.plugin} | {t.input_hw[0]} x {t.input_hw[1]} | {t.frame_wh[0]}x{t.frame_wh[1]} | "
-            f"{t.tiles} | {t.passes} | {t.ms:.1f} | {ratio:.2f} |"
+            f"| {t.model} | {t.plugin} | {'?' if t.input_hw is None else f'{t.input_hw[0]} x {t.input_hw[1]}'} | {t.frame_wh[0]}x{t.frame_wh[1]} | "
+            f"{t.tiles} | {'?' if t.passes is None else t.passes} | {t.ms:.1f} | {ratio:.2f} |"
         )
     if notes:
         lines += ["", "Not timed: " + "; ".join(notes) + "."]

@@ -47,6 +47,7 @@ from fieldsize_builtin.detectors._depth_split import (
     finite_median,
     split_at_depth_edges,
 )
+from fieldsize_builtin.detectors._highlights import fill_clipped_highlights
 
 log = logging.getLogger("fieldsize")
 LabChroma = Annotated[float, Field(ge=-128.0, le=127.0)]
@@ -490,6 +491,13 @@ class ColorDetector:
             "detection is kept only where the depth check finds a fruit (a convex body in front of its "
             "surroundings, of plausible size), never without depth. None = off (default).",
         )
+        fill_clipped: bool = Field(
+            False,
+            description="Pixels the sensor clipped (a channel at 250 or more: no colour to judge) join the fruit "
+            "where fruit colour borders most of their region: a flash's or the sun's highlight reaching a "
+            "fruit's rim then leaves no open ring that hole filling cannot close. Clipped sky, plates and glare "
+            "on leaves, bordered by other colours, stay out. Off by default (the seed methods do without).",
+        )
         otsu_lightness: bool = Field(
             False,
             description="Keep only candidates brighter than Otsu's threshold on L* over the candidates and "
@@ -868,6 +876,9 @@ class ColorDetector:
         if s > 1:
             rgb = cv2.resize(rgb, (max(1, int(w / s)), max(1, int(h / s))), interpolation=cv2.INTER_AREA)
         strong, weak = self._colour_masks(rgb)
+        if self.config.fill_clipped:
+            strong = fill_clipped_highlights(strong, rgb)
+            weak = None if weak is None else cv2.bitwise_or(weak, strong)  # the weak mask holds the strong one
         self._set_weak_kernels()
         window = _Window.around(strong, weak, self._window_margin_px())
         if window is None:  # no candidate pixel: nothing to clean or label

@@ -19,6 +19,7 @@ detector:
     # camera's white balance greyed, are offered as weak evidence: kept only where the depth check finds a
     # fruit there, never without depth (soil and wood share these colours).
     weak_chroma_ratio: 0.35
+    fill_clipped: true      # a blown-out highlight (night flash, sun) bordered by fruit colour is fruit
     open_px: 3
     close_px: 7
     min_area_px: 150
