@@ -32,6 +32,7 @@ class OrderedPool(Generic[Item, Result]):
         self._window = window
         self._pending: collections.deque[Future[Result]] = collections.deque()
         self._closed = False
+        self.failed: BaseException | None = None  # the exception of the item whose failure ended `map`
 
     def _run(self, item: Item) -> Result:
         work = getattr(self._local, "work", None)
@@ -60,6 +61,7 @@ class OrderedPool(Generic[Item, Result]):
             except BaseException:
                 if future.done():  # the item's own failure: it is consumed; an interrupt leaves it for close()
                     self._pending.popleft()
+                    self.failed = future.exception()
                 raise
             self._pending.popleft()
             yield result

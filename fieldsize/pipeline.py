@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import itertools
 import math
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -15,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fieldsize.errors import SinkError
+from fieldsize.ordered_pool import OrderedPool
 from fieldsize.types import Flag, Frame, FrameResult
 
 if TYPE_CHECKING:
@@ -199,6 +201,8 @@ def run(
     max_frames: int | None = None,
     stats: SurveyStats | None = None,
     interruptible: Callable[[], AbstractContextManager[Any]] = contextlib.nullcontext,
+    workers: int = 1,
+    make_measuring: Callable[[], Measuring] | None = None,
 ) -> SurveyStats:
     """Measure every frame and hand each result to every sink as soon as it is done.
 
@@ -212,6 +216,12 @@ def run(
     is raised there at once, and one noted while a frame was in flight is raised there, once every sink
     has the frame.
 
+    With `workers` > 1 and `make_measuring` (a factory of measuring chains: one per worker thread, as
+    plugins need not be thread-safe), that many frames are measured at once (fieldsize.ordered_pool); the
+    tracker and the sinks still take them one at a time, in frame order. An interrupt then lets the frames
+    in flight finish and hands them to the sinks before it is raised; a frame whose measuring fails ends
+    the survey at the frame before it, as it would one frame at a time.
+
     A sink with a `prepare(frame)` method is told of each frame as it arrives, before it is measured (the
     recording starts encoding its images then, on a helper thread); it still takes the frame in `write`.
     """
@@ -219,24 +229,23 @@ def run(
     preparers = [prepare for prepare in (getattr(sink, "prepare", None) for sink in sinks) if prepare is not None]
     seen_source = dict(source_timings or {})
     start = time.perf_counter()
-    iterator = iter(frames)
-    while max_frames is None or stats.frames < max_frames:
-        try:
-            with interruptible():
-                frame = next(iterator)
-        except StopIteration:
-            break
-        finally:
-            stats.wall_s = time.perf_counter() - start
-        if source_timings is not None:
-            for stage in ("decode", "align"):
-                total = source_timings.get(stage, 0.0)
-                stats.stage_ms[stage] += total - seen_source.get(stage, 0.0)
-                seen_source[stage] = total
-        for prepare in preparers:
-            prepare(frame)
-        timings: dict[str, float] = {}
-        result = measuring.measure(frame, timings)
+
+    def arriving() -> Iterator[Frame]:
+        for frame in itertools.islice(frames, max_frames):
+            if source_timings is not None:
+                for stage in ("decode", "align"):
+                    total = source_timings.get(stage, 0.0)
+                    stats.stage_ms[stage] += total - seen_source.get(stage, 0.0)
+                    seen_source[stage] = total
+            for prepare in preparers:
+                prepare(frame)
+            yield frame
+
+    def measured_by(chain: Measuring) -> Callable[[Frame], FrameResult]:
+        return lambda frame: chain.measure(frame, {})
+
+    def commit(result: FrameResult) -> None:
+        timings = result.timings_ms
         t3 = time.perf_counter()
         if fruit_stage is not None:
             result = fruit_stage.track(result)
@@ -255,4 +264,31 @@ def run(
         stats.wall_s = time.perf_counter() - start
         if on_frame is not None:
             on_frame(result, stats)
+
+    pool: OrderedPool[Frame, FrameResult] | None = None
+    if workers > 1 and make_measuring is not None:
+        factory = make_measuring
+        pool = OrderedPool(lambda: measured_by(factory()), workers, workers + 1)
+        waiting: Iterator[Any] = pool.map(arriving())  # results: the workers measure while this thread waits
+    else:
+        waiting = arriving()  # frames: measured here, outside the interruptible wait, so a frame always finishes
+    measure = measured_by(measuring)
+    try:
+        while True:
+            try:
+                with interruptible():
+                    item = next(waiting)
+            except StopIteration:
+                break
+            finally:
+                stats.wall_s = time.perf_counter() - start
+            commit(item if pool is not None else measure(item))
+    except BaseException:
+        if pool is not None and pool.failed is None:  # interrupted, not failed: what was measured is kept
+            for result in pool.close():
+                commit(result)
+        raise
+    finally:
+        if pool is not None:
+            pool.close()
     return stats

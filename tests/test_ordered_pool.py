@@ -64,7 +64,7 @@ def test_an_item_that_fails_raises_at_its_turn_and_the_rest_are_kept():
     with pytest.raises(ValueError, match="frame 3"):
         for item in pool.map(range(10)):
             seen.append(item)
-    assert seen == [0, 1, 2]
+    assert seen == [0, 1, 2] and isinstance(pool.failed, ValueError)
     assert pool.close() == [4, 5, 6]  # started before the failure came up: measured, handed back in order
 
 
@@ -73,7 +73,7 @@ def test_stopping_early_hands_back_what_was_in_flight():
     results = pool.map(range(100))
     assert [next(results), next(results)] == [0, 10]
     results.close()  # the consumer stops (an interrupt)
-    assert pool.close() == [20, 30]  # started, not yet handed on
+    assert pool.failed is None and pool.close() == [20, 30]  # started, not yet handed on
     assert pool.close() == []
 
 
