@@ -74,3 +74,23 @@ def test_an_encoding_error_ahead_is_raised_by_the_write_of_that_frame(tmp_path: 
         sink.write(result)
     monkeypatch.undo()
     sink.close()
+
+
+def test_frames_prepared_several_ahead_are_written_with_their_own_images(tmp_path: Path) -> None:
+    # With several measuring workers the frames arrive (and are prepared) a few ahead of being written.
+    with RerunSink(tmp_path / "plain.rrd", depth_every=3) as sink:
+        for result in _results():
+            sink.write(result)
+    results = list(_results())
+    with RerunSink(tmp_path / "ahead.rrd", depth_every=3) as sink:
+        encoded = []
+        jpeg = sink._jpeg
+        sink._jpeg = lambda color: encoded.append(1) or jpeg(color)  # type: ignore[method-assign]
+        for k in range(3):
+            sink.prepare(results[k].frame)
+        for k, result in enumerate(results):
+            if k + 3 < len(results):
+                sink.prepare(results[k + 3].frame)
+            sink.write(result)
+        assert len(encoded) == len(range(0, FRAMES, rs.COLOR_EVERY))  # each once, ahead: none again in write
+    assert _images(tmp_path / "ahead.rrd") == _images(tmp_path / "plain.rrd")

@@ -49,6 +49,8 @@ the error. Without os.mkfifo (Windows) Rerun writes the file itself.
 
 from __future__ import annotations
 
+import collections
+
 import functools
 import json
 import os
@@ -274,7 +276,9 @@ class RerunSink:
         self.frames_flushed = 0  # on disk
         self._camera_logged = False
         self._encoder: ThreadPoolExecutor | None = None  # started by the first `prepare`
-        self._ahead: tuple[Frame, int, Future[np.ndarray] | None, Future[bytes] | None] | None = None
+        # frames prepared and not yet written, in order: (frame, its frame number here, JPEG, PNG)
+        self._ahead: collections.deque[tuple[Frame, int, Future[np.ndarray] | None, Future[bytes] | None]] = (
+            collections.deque())
         self._relay: _FileRelay | None = None
         try:
             if hasattr(os, "mkfifo"):
@@ -309,28 +313,27 @@ class RerunSink:
         )
 
     def prepare(self, frame: Frame) -> None:
-        """Start encoding the images of `frame`, the next frame to be written, on a helper thread."""
-        self._ahead = None
+        """Start encoding the images of `frame`, the next frame to be written after those already prepared,
+        on a helper thread."""
         if self._rec is None:
             return
-        n = self.frames_written
+        n = self.frames_written + len(self._ahead)
         color = n % self.color_every == 0
         png = self.log_depth and n % self.depth_every == 0 and self.depth_format == "png"
-        if not (color or png):
-            return
-        if self._encoder is None:
+        if (color or png) and self._encoder is None:
             self._encoder = ThreadPoolExecutor(1, thread_name_prefix="fieldsize-rrd-encode")
         encoder = self._encoder
-        self._ahead = (frame, n, encoder.submit(self._jpeg, frame.color) if color else None,
-                       encoder.submit(self._png, frame.depth) if png else None)
+        self._ahead.append((frame, n, encoder.submit(self._jpeg, frame.color) if color and encoder else None,
+                            encoder.submit(self._png, frame.depth) if png and encoder else None))
 
     def write(self, result: FrameResult) -> None:
         rec = self._require_open()
         frame = result.frame
         n = self.frames_written
-        ahead, self._ahead = self._ahead, None
+        ahead = self._ahead.popleft() if self._ahead else None
         if ahead is None or ahead[0] is not frame or ahead[1] != n:
-            ahead = (frame, n, None, None)  # not prepared: encoded here
+            self._ahead.clear()  # out of step (a frame prepared and never written): encoded here from now on
+            ahead = (frame, n, None, None)
         if not self._camera_logged:
             self._log_camera(rec, frame)
         rec.set_time("frame", sequence=frame.index)
@@ -518,9 +521,9 @@ class RerunSink:
 
     def _finish(self, rec: rr.RecordingStream) -> None:
         """Disconnect (Rerun writes its footer, which allows random access) and close the file."""
-        self._ahead = None
+        self._ahead.clear()
         if self._encoder is not None:
-            self._encoder.shutdown(wait=True, cancel_futures=True)  # at most one frame's images in progress
+            self._encoder.shutdown(wait=True, cancel_futures=True)  # the images of frames prepared ahead
             self._encoder = None
         if self._relay is None:
             rec.disconnect()
