@@ -7,6 +7,7 @@ millimetres for every measurement a user sees. Camera frame: x right, y down, z 
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -50,8 +51,12 @@ class Flag(enum.IntFlag):
     @classmethod
     def describe(cls, value: int) -> str:
         """'no_depth|edge_cut' for a bit field, '' when no flag is set."""
-        names = [f.name.lower() for f in cls if f.value and int(value) & f.value]
-        return "|".join(names)
+        return _flag_names(int(value))
+
+
+@functools.lru_cache(maxsize=4096)  # a survey meets a handful of combinations, described once per detection
+def _flag_names(value: int) -> str:
+    return "|".join(f.name.lower() for f in Flag if f.value and value & f.value)  # type: ignore[union-attr]
 
 
 def _check(name: str, array: np.ndarray, shape: tuple[int | None, ...], n: int | None = None) -> None:
