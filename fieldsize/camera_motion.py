@@ -13,6 +13,7 @@ same distance, small rotations) that costs a few millimetres.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,11 +56,9 @@ class CameraPath:
 
 def reliable_centres(track: Track) -> tuple[np.ndarray, np.ndarray]:
     """Frames and camera-frame centres of the sightings whose centre can be trusted."""
-    sightings = track.sightings
-    centres = np.array([s.center_mm for s in sightings], float).reshape(-1, 3)
-    flags = np.array([s.flags for s in sightings], np.int64)
-    keep = ((flags & UNRELIABLE_CENTRE) == 0) & np.isfinite(centres).all(axis=1)
-    return np.array([s.frame for s in sightings], np.int64)[keep], centres[keep]
+    kept = [s for s in track.sightings
+            if not s.flags & UNRELIABLE_CENTRE and all(math.isfinite(v) for v in s.center_mm)]
+    return np.array([s.frame for s in kept], np.int64), np.array([s.center_mm for s in kept], float).reshape(-1, 3)
 
 
 def estimate_camera_path(tracks: list[Track], iterations: int = 4) -> CameraPath:
@@ -88,10 +87,12 @@ def estimate_camera_path(tracks: list[Track], iterations: int = 4) -> CameraPath
     still = _first_differences(n_frames, n_tracks) * STILLNESS
     regularised = (prior.T @ prior + still.T @ still).tocsc()
     weights = np.ones(rows)
+    entries_per_row = np.diff(data.indptr)
     for _ in range(iterations):
         # normal equations, solved directly: stretches that no track spans hang on the weak prior
         # alone, which iterative solvers are slow to get right
-        weighted = data.multiply(weights[:, None]).tocsr()
+        weighted = data.copy()  # data.multiply(weights[:, None]), the same matrix without a detour through COO
+        weighted.data = data.data * np.repeat(weights, entries_per_row)
         solution = splu((data.T @ weighted + regularised).tocsc()).solve(np.asarray(weighted.T @ centres))
         residuals = np.linalg.norm(data @ solution - centres, axis=1)
         weights = np.minimum(1.0, HUBER_MM / np.maximum(residuals, 1e-9))

@@ -8,6 +8,7 @@ import functools
 import itertools
 import math
 import time
+from array import array
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager
 from dataclasses import dataclass, field
@@ -45,13 +46,15 @@ class SurveyStats:
     not_fruit: int = 0  # detections the depth check found not to be fruit (never sized into the summary)
     references: int = 0  # reference objects of known size (the `reference` sampler): never counted as fruit
     sized: int = 0
-    heights_mm: list[float] = field(default_factory=list)
-    widths_mm: list[float] = field(default_factory=list)
-    masses_g: list[float] = field(default_factory=list)
+    # every sized detection's values, 8 bytes each (a long survey keeps them all for the summary)
+    heights_mm: array[float] = field(default_factory=lambda: array("d"))
+    widths_mm: array[float] = field(default_factory=lambda: array("d"))
+    masses_g: array[float] = field(default_factory=lambda: array("d"))
     classes: dict[str, int] = field(default_factory=dict)
     flags: dict[str, int] = field(default_factory=dict)
     stage_ms: dict[str, float] = field(default_factory=lambda: dict.fromkeys(STAGES, 0.0))
     wall_s: float = 0.0
+    workers: int = 1  # frames measured at once
     fruits: int | None = None  # fused tracks, when the survey tracks fruit
     fruits_sized: int | None = None
     tracks_not_fruit: int | None = None  # tracks left out of the fruit table: their sightings were not fruit
@@ -92,7 +95,7 @@ class SurveyStats:
         return {stage: ms / n for stage, ms in self.stage_ms.items()}
 
     def to_dict(self) -> dict[str, Any]:
-        def stats(values: list[float]) -> dict[str, float | None]:
+        def stats(values: Sequence[float]) -> dict[str, float | None]:
             if not values:
                 return {"mean": None, "sd": None}
             a = np.asarray(values)
@@ -119,6 +122,7 @@ class SurveyStats:
             "classes": self.classes,
             "flags": self.flags,
             "frames_per_s": None if math.isnan(self.fps) else round(self.fps, 2),
+            "workers": self.workers,
             "ms_per_frame": {k: round(v, 3) for k, v in self.ms_per_frame().items()},
         }
 
@@ -280,14 +284,16 @@ def run(
                     item = next(waiting)
             except StopIteration:
                 break
+            except BaseException:
+                # A signal while waiting for the workers: the frames they were measuring are finished and kept.
+                # (A frame that failed, or an error raised while committing, ends the run where it is.)
+                if pool is not None and pool.failed is None:
+                    for result in pool.close():
+                        commit(result)
+                raise
             finally:
                 stats.wall_s = time.perf_counter() - start
             commit(item if pool is not None else measure(item))
-    except BaseException:
-        if pool is not None and pool.failed is None:  # interrupted, not failed: what was measured is kept
-            for result in pool.close():
-                commit(result)
-        raise
     finally:
         if pool is not None:
             pool.close()

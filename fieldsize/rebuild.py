@@ -10,9 +10,10 @@ stage estimates it from them, as in the survey.
 
 What detections.csv does not hold, and what the rebuild does instead (said in its output and manifest):
 - the depth camera's focal length (fusion's stereo noise model): the manifest's source depth intrinsics;
-- the share of an occluded fruit's outline that was seen (`outline_visible`, from samplers that measure
-  it): an occluded sighting then counts `occluded_weight` as much as a clear one, not that times the
-  square of the share seen, so a fruit sized partly from occluded sightings may differ slightly in size;
+- in files written before it had the column, the share of an occluded fruit's outline that was seen
+  (`outline_visible`, from samplers that measure it): an occluded sighting then counts `occluded_weight`
+  as much as a clear one, not that times the square of the share seen, so a fruit sized partly from
+  occluded sightings may differ slightly in size (said as an approximation);
 - the sampler's own depth uncertainty of a sighting ranged by a reference object: that cannot be made
   up, so a run with such sightings is not rebuilt.
 Sizes and positions are read back as detections.csv rounds them (0.01 mm), so a rebuilt size may differ
@@ -84,7 +85,7 @@ def sighting_of(row: dict[str, Any], line: int, focal_px: float, world: bool) ->
         flags=flags_of(str(row.get("flags") or ""), line),
         focal_px=focal_px,
         xyxy=(number("x1"), number("y1"), number("x2"), number("y2")),
-        outline_visible=number("outline_visible"),  # NaN unless detections.csv carries it
+        outline_visible=number("outline_visible"),  # NaN in older files, and where the sampler did not measure it
         world_mm=(number(WORLD[0]), number(WORLD[1]), number(WORLD[2])) if world else None,
         depth_rel_sigma=number("depth_rel_sigma"),
     )

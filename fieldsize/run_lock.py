@@ -1,10 +1,11 @@
 """One survey per output folder: DIR/.fieldsize.lock, held while a survey writes into DIR.
 
 Two surveys writing into one folder corrupt each other's files and both report success. The lock file
-holds its holder's PID, host and start time (JSON); it is held with flock (released by the kernel when
-its holder dies, however it dies), and a second survey into a locked folder is refused with one line
-naming the holder. A lock file left behind by a process that is gone is taken over with a warning. The
-lock file is removed when the survey ends.
+holds its holder's PID, host and start time, and whether it is a survey or a batch (JSON); it is held
+with flock (released by the kernel when its holder dies, however it dies), and a second survey (or
+batch: fieldsize.batch.runner) into a locked folder is refused with one line naming the holder. A lock
+file left behind by a process that is gone is taken over with a warning. The lock file is removed when
+the survey ends.
 
 Where flock is missing (Windows) or does nothing (some network file systems), the PID stands in for it:
 a lock whose holder on this host is still running is respected.
@@ -44,6 +45,7 @@ class Holder:
     host: str
     started: str  # UTC, ISO 8601
     process_start: str | None = None  # the kernel's start time of the PID (Linux), against PID reuse
+    what: str = "survey"  # or "batch": who holds the folder
 
     def describe(self) -> str:
         return f"PID {self.pid} on {self.host}, started {self.started}"
@@ -93,16 +95,19 @@ def _read_record(fd: int) -> Holder | None:
     try:
         os.lseek(fd, 0, os.SEEK_SET)
         data = json.loads(os.read(fd, 1 << 16).decode("utf-8"))
-        return Holder(int(data["pid"]), str(data["host"]), str(data["started"]), data.get("process_start"))
+        return Holder(int(data["pid"]), str(data["host"]), str(data["started"]), data.get("process_start"),
+                      str(data.get("what") or "survey"))
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None  # empty (being written, or its writer was killed at once) or not a lock of ours
 
 
-def _in_use(out_dir: Path, holder: Holder | None) -> FolderInUseError:
+def _in_use(out_dir: Path, holder: Holder | None, what: str = "survey") -> FolderInUseError:
+    """The refusal, naming the holder (a survey or a batch, as its lock file says)."""
     who = holder.describe() if holder else "its lock file is being written"
+    what = holder.what if holder else what
     return FolderInUseError(
-        f"{out_dir} is in use by another survey ({who}): wait for it to end or choose another --out "
-        f"(if no such survey is running, remove {out_dir / LOCK_NAME})"
+        f"{out_dir} is in use by another {what} ({who}): wait for it to end or choose another --out "
+        f"(if no such {what} is running, remove {out_dir / LOCK_NAME})"
     )
 
 
@@ -124,11 +129,13 @@ def _same_file(fd: int, path: Path) -> bool:
 
 
 class RunLock:
-    """The lock of one output folder, held from `acquire` until `release`."""
+    """The lock of one output folder, held from `acquire` until `release`; `what` holds it (a survey, or a
+    batch in the folder of a batch's runs: fieldsize.batch.runner)."""
 
-    def __init__(self, out_dir: Path) -> None:
+    def __init__(self, out_dir: Path, what: str = "survey") -> None:
         self.out_dir = out_dir
         self.path = out_dir / LOCK_NAME
+        self.what = what
         self._fd: int | None = None
 
     def acquire(self, warn: Callable[[str], None]) -> None:
@@ -140,7 +147,7 @@ class RunLock:
                     try:
                         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                     except BlockingIOError:
-                        raise _in_use(self.out_dir, _read_holder(fd, wait_s=1.0)) from None
+                        raise _in_use(self.out_dir, _read_holder(fd, wait_s=1.0), self.what) from None
                     except OSError:
                         pass  # a file system without flock: the PID below decides
                 if not _same_file(fd, self.path):
@@ -148,21 +155,21 @@ class RunLock:
                     continue
                 previous = _read_holder(fd)
                 if previous is not None and previous.running():
-                    raise _in_use(self.out_dir, previous)
+                    raise _in_use(self.out_dir, previous, self.what)
                 self._write_record(fd)
             except BaseException:
                 os.close(fd)
                 raise
             self._fd = fd
             if previous is not None and previous.pid != os.getpid():
-                warn(f"took over the lock of {self.out_dir}, left by a survey that is no longer running "
+                warn(f"took over the lock of {self.out_dir}, left by a {previous.what} that is no longer running "
                      f"({previous.describe()})")
             return
-        raise _in_use(self.out_dir, None)
+        raise _in_use(self.out_dir, None, self.what)
 
     def _write_record(self, fd: int) -> None:
         record = {"pid": os.getpid(), "host": socket.gethostname(), "started": utc_now(),
-                  "process_start": process_start(os.getpid())}
+                  "process_start": process_start(os.getpid()), "what": self.what}
         try:
             os.ftruncate(fd, 0)
             os.lseek(fd, 0, os.SEEK_SET)
@@ -210,9 +217,9 @@ def check_free(out_dir: Path) -> None:
 
 
 @contextlib.contextmanager
-def hold(out_dir: Path, warn: Callable[[str], None]) -> Iterator[RunLock]:
+def hold(out_dir: Path, warn: Callable[[str], None], what: str = "survey") -> Iterator[RunLock]:
     """Hold the lock of `out_dir` (which exists) for the block."""
-    lock = RunLock(out_dir)
+    lock = RunLock(out_dir, what)
     lock.acquire(warn)
     try:
         yield lock

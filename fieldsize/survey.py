@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import os
 import threading
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from fieldsize import profile as profiles
 from fieldsize import run_lock
 from fieldsize.calibrate.gate import GateResult, check_gate, corrected_frames
 from fieldsize.depth_check import DepthCheck
+from fieldsize.earlier_run import RUN_FILES, RUN_MARKERS, EarlierRun, leftovers
 from fieldsize.errors import FieldsizeError, SinkError, SourceError
 from fieldsize.fruit_stage import FruitStage
 from fieldsize.pipeline import Measuring, SurveyStats, run
@@ -35,11 +37,13 @@ from fieldsize.registration_check import RegistrationCheck
 from fieldsize.signals import Interrupted, SurveySignals, interrupt_status, signal_name
 from fieldsize.sinks import CsvSink, FruitsSink, ManifestWriter, RerunSink
 from fieldsize.sinks.manifest import describe_input
-from fieldsize.sinks.output_files import refuse_link, remove_pending, temp_pattern
+from fieldsize.sinks.output_files import refuse_link, remove_pending
 from fieldsize.sources import open_source
 from fieldsize.survey_end import end_survey
 from fieldsize.types import FrameResult
 from fieldsize.world import WorldFrame
+
+DEFAULT_WORKERS = 2  # frames measured at once by default (OpenCV and onnxruntime release the GIL)
 
 if TYPE_CHECKING:
     from fieldsize.protocols import Sink
@@ -54,14 +58,6 @@ class SurveyOutputs:
     manifest: Path
     fruits_csv: Path | None = None  # written only when the profile has a tracker
     warnings: list[str] = field(default_factory=list)  # calibration problems the profile lets pass
-
-
-# What a survey (and `fieldsize review`, its review.rbl) writes into the run folder: the files that
-# replacing a run removes first, so that nothing of the earlier run is left beside the new one; with the
-# temporary files a killed run may have left (RUN_TEMP_FILES: unique names, and those of older versions).
-RUN_FILES = ("manifest.json", "detections.csv", "fruits.csv", "recording.rrd", "review.rbl", ".manifest.json.tmp")
-RUN_TEMP_FILES = (temp_pattern("manifest.json"), temp_pattern("fruits.csv"), "fruits.csv.tmp")
-RUN_MARKERS = ("manifest.json", "detections.csv")  # a folder holding one of these holds a run
 
 
 class RunExistsError(SinkError):
@@ -80,15 +76,41 @@ def check_out_dir(out_dir: Path, overwrite: bool) -> None:
         )
 
 
-def remove_run_files(out_dir: Path) -> None:
-    """Remove an earlier run's files (RUN_FILES and RUN_TEMP_FILES only: anything else in the folder is
-    the user's)."""
-    temps = [path for pattern in RUN_TEMP_FILES for path in out_dir.glob(pattern)]
-    for path in [out_dir / name for name in RUN_FILES] + temps:
-        try:
-            path.unlink(missing_ok=True)
-        except OSError as exc:
-            raise SinkError(f"cannot remove {path} of the earlier run: {exc.strerror or exc}") from None
+@contextlib.contextmanager
+def replacing(out_dir: Path, stats: SurveyStats, warn: Callable[[str], None],
+              signals: SurveySignals | None) -> Iterator[Callable[[], None]]:
+    """Replace the run in `out_dir` by the one made in the block: its files are set aside (EarlierRun) and
+    removed once the new run commits its first frame (call the yielded `settle` after each frame, and
+    the block's end calls it too), or put back as they were when the block ends with no frame committed
+    (a FieldsizeError then says so in its one line, anything else with a warning)."""
+    earlier = EarlierRun.set_aside(out_dir)
+    if earlier is None:
+        yield lambda: None
+        return
+
+    def settle() -> None:
+        if stats.frames > 0 and earlier.discard():
+            warn(f"replaced the earlier run in {out_dir}: its files were kept aside until this run's first frame, "
+                 "and are now removed")
+
+    if signals is not None:  # a second signal's exit at once: no frame yet means the earlier run comes back
+        signals.on_exit_now(lambda signum: earlier.restore() if stats.frames == 0 else earlier.discard())
+    try:
+        yield settle
+    except BaseException as exc:
+        if stats.frames > 0 or not earlier.restore():
+            settle()
+            raise
+        note = f"the earlier run in {out_dir} is kept as it was, as this run committed no frame"
+        if isinstance(exc, FieldsizeError):
+            try:
+                noted = type(exc)(f"{exc} ({note})")
+            except TypeError:  # an error class that takes more than its message
+                noted = SinkError(f"{exc} ({note})")
+            raise noted from exc
+        warn(note)
+        raise
+    settle()
 
 
 @contextlib.contextmanager
@@ -130,6 +152,16 @@ def depth_free_samplers() -> list[str]:
         for info in registry.discover(["samplers"])
         if info.ok and getattr(info.cls, "needs_depth", True) is False
     ]
+
+
+def measuring_workers(asked: int | None, plugins: Sequence[object]) -> int:
+    """Frames measured at once: `asked`, or by default two where the machine has two cores or more; one
+    where a plugin declares `sequential = True` (it carries something from one frame to the next)."""
+    if any(getattr(plugin, "sequential", False) for plugin in plugins):
+        return 1
+    if asked is not None:
+        return max(1, asked)
+    return min(DEFAULT_WORKERS, os.cpu_count() or 1)
 
 
 def check_depth_input(measuring: Measuring, source: Source, input_spec: str, warn: Callable[[str], None]) -> Measuring:
@@ -192,12 +224,14 @@ def survey(
     overwrite: bool = False,
     handle_signals: bool | None = None,
     read_ahead: int = READ_AHEAD,
+    workers: int | None = None,
 ) -> tuple[SurveyStats, SurveyOutputs]:
     """Run one survey. Raises FieldsizeError (after ending every output) when the run cannot finish.
 
     `overrides` are `PATH=VALUE` settings applied to the profile before it is validated (`--set`), recorded
     in the manifest as given. An `out_dir` holding a run is refused unless `overwrite`; with it, the
-    earlier run's files are removed once the input has opened. An `out_dir` another survey is writing
+    earlier run's files are set aside once the input has opened, removed once this run has committed its
+    first frame, and put back when it ends without one (`replacing`). An `out_dir` another survey is writing
     into is refused (fieldsize.run_lock).
 
     `handle_signals`: SIGINT, SIGTERM and SIGHUP stop the survey between two frames, its end is written as
@@ -211,7 +245,7 @@ def survey(
         handle_signals = threading.current_thread() is threading.main_thread()
     with SurveySignals() if handle_signals else contextlib.nullcontext() as signals:
         return _survey(input_spec, profile_name, out_dir, on_frame, on_start, max_frames, rerun, on_warning,
-                       overrides, overwrite, signals, read_ahead)
+                       overrides, overwrite, signals, read_ahead, workers)
 
 
 def _survey(
@@ -227,6 +261,7 @@ def _survey(
     overwrite: bool,
     signals: SurveySignals | None,
     read_ahead: int,
+    workers: int | None,
 ) -> tuple[SurveyStats, SurveyOutputs]:
     run_lock.check_free(out_dir)
     check_out_dir(out_dir, overwrite)
@@ -258,71 +293,92 @@ def _survey(
     depth_check = DepthCheck(prof.depth_check) if prof.depth_check.enabled else None
     measuring = Measuring(detector, sampler, sizer, prof.mass, world, depth_check)
     fruit_stage = FruitStage(tracker, prof.fusion, world=world is not None) if tracker is not None else None
-    stats = SurveyStats()
+    stats = SurveyStats(workers=measuring_workers(workers, (detector, sampler, sizer)))
     with made_out_dir(out_dir), run_lock.hold(out_dir, emit_warning) as lock, open_source(input_spec) as source:
         if signals is not None:
             signals.on_exit_now(lambda signum: lock.release())
             signals.on_exit_now(lambda signum: remove_pending())
         check_out_dir(out_dir, overwrite)  # again, now that the folder is this survey's: a run may have ended in it
+        for folder in leftovers(out_dir):
+            emit_warning(f"{folder} holds the files of an earlier run, set aside by a survey into {out_dir} that was "
+                         f"killed before its first frame: move them back into {out_dir} to restore that run, or remove it")
         measuring = check_depth_input(measuring, source, input_spec, emit_warning)
-        if overwrite:
-            remove_run_files(out_dir)
-        if on_start is not None:
-            on_start(source)
-        with interruptible():
-            input_info = describe_input(input_spec)  # a large input takes a while to hash
-        with contextlib.ExitStack() as stack:
-            manifest = stack.enter_context(
-                ManifestWriter(
-                    outputs.manifest,
-                    profile=prof.model_dump(mode="json"),
-                    profile_path=str(prof_path),
-                    plugins={
-                        kind: {
-                            "name": plugin.plugin_name,
-                            "version": plugin.plugin_version,
-                            "options": profiles.resolved_options(plugin),
-                        }
-                        for kind, plugin in (("detector", detector), ("sampler", sampler), ("sizer", sizer), ("tracker", tracker))
-                        if plugin is not None
-                    },
-                    input_path=input_spec,
-                    source_info=source.info,
-                    input_info=input_info,
+
+        def another_chain(chain: Measuring = measuring) -> Measuring:
+            """The measuring chain again, with plugins of its own: one per measuring thread (plugins need not
+            be thread-safe)."""
+            detector, sampler, sizer = profiles.build_plugins(prof)
+            return dataclasses.replace(chain, detector=detector, sampler=sampler, sizer=sizer)
+
+        replace = replacing(out_dir, stats, emit_warning, signals) if overwrite else contextlib.nullcontext(_no_op)
+        with replace as settle:
+
+            def committed(result: FrameResult, stats: SurveyStats) -> None:
+                settle()  # the first frame is on disk: an earlier run being replaced is removed now
+                if on_frame is not None:
+                    on_frame(result, stats)
+
+            if on_start is not None:
+                on_start(source)
+            with interruptible():
+                input_info = describe_input(input_spec)  # a large input takes a while to hash
+            with contextlib.ExitStack() as stack:
+                manifest = stack.enter_context(
+                    ManifestWriter(
+                        outputs.manifest,
+                        profile=prof.model_dump(mode="json"),
+                        profile_path=str(prof_path),
+                        plugins={
+                            kind: {
+                                "name": plugin.plugin_name,
+                                "version": plugin.plugin_version,
+                                "options": profiles.resolved_options(plugin),
+                            }
+                            for kind, plugin in (("detector", detector), ("sampler", sampler), ("sizer", sizer), ("tracker", tracker))
+                            if plugin is not None
+                        },
+                        input_path=input_spec,
+                        source_info=source.info,
+                        input_info=input_info,
+                    )
                 )
-            )
-            if signals is not None:
-                guard = signals
-                guard.on_exit_now(lambda signum: manifest.stopped_at_once(_stopped_at_once(guard, signum)))
-            manifest.update(profile_overrides=list(overrides))
-            if gate:
-                manifest.update(calibration=gate.manifest_entry())
-            sinks: list[Sink] = [stack.enter_context(CsvSink(outputs.detections_csv, world_columns=world is not None))]
-            if outputs.fruits_csv is not None:
-                sinks.append(stack.enter_context(FruitsSink(outputs.fruits_csv, world_columns=world is not None)))
-            if outputs.recording is not None:
-                sinks.append(stack.enter_context(RerunSink.from_options(outputs.recording, prof.recording)))
-            sinks.append(manifest)  # last: the manifest counts the frames every other sink holds
-            registration = RegistrationCheck(getattr(source, "raw_depth", None), emit_warning, stats=stats)
-            try:
-                frames = corrected_frames(source, calibration.depth_correction if calibration else None)
-                frames = registration.watch(frames)
-                with ReadAhead(frames, read_ahead) if read_ahead else contextlib.nullcontext(frames) as ahead:
-                    run(ahead, measuring, sinks, fruit_stage, source_timings=source.timings_ms, on_frame=on_frame,
-                        max_frames=max_frames, stats=stats, interruptible=interruptible)
-                registration.finish()
-                check_measured(stats, input_spec, getattr(source, "has_depth", True))
-            except BaseException as exc:
-                end_quietly(sinks, stats, failure_status(exc), fruit_stage)
+                if signals is not None:
+                    guard = signals
+                    guard.on_exit_now(lambda signum: manifest.stopped_at_once(_stopped_at_once(guard, signum)))
+                manifest.update(profile_overrides=list(overrides))
+                if gate:
+                    manifest.update(calibration=gate.manifest_entry())
+                sinks: list[Sink] = [stack.enter_context(CsvSink(outputs.detections_csv, world_columns=world is not None))]
+                if outputs.fruits_csv is not None:
+                    sinks.append(stack.enter_context(FruitsSink(outputs.fruits_csv, world_columns=world is not None)))
+                if outputs.recording is not None:
+                    sinks.append(stack.enter_context(RerunSink.from_options(outputs.recording, prof.recording)))
+                sinks.append(manifest)  # last: the manifest counts the frames every other sink holds
+                registration = RegistrationCheck(getattr(source, "raw_depth", None), emit_warning, stats=stats)
+                try:
+                    frames = corrected_frames(source, calibration.depth_correction if calibration else None)
+                    frames = registration.watch(frames)
+                    with ReadAhead(frames, read_ahead) if read_ahead else contextlib.nullcontext(frames) as ahead:
+                        run(ahead, measuring, sinks, fruit_stage, source_timings=source.timings_ms, on_frame=committed,
+                            max_frames=max_frames, stats=stats, interruptible=interruptible,
+                            workers=stats.workers, make_measuring=another_chain)
+                    registration.finish()
+                    check_measured(stats, input_spec, getattr(source, "has_depth", True))
+                except BaseException as exc:
+                    end_quietly(sinks, stats, failure_status(exc), fruit_stage)
+                    if signals is not None:
+                        signals.end_written()
+                    if not isinstance(exc, FieldsizeError) or stats.frames == 0 or isinstance(exc, EmptyInputError):
+                        raise
+                    raise type(exc)(f"{exc} ({stats.frames} frames measured before it are in {out_dir})") from exc
+                end_survey(sinks, stats, "complete", fruit_stage)
                 if signals is not None:
                     signals.end_written()
-                if not isinstance(exc, FieldsizeError) or stats.frames == 0 or isinstance(exc, EmptyInputError):
-                    raise
-                raise type(exc)(f"{exc} ({stats.frames} frames measured before it are in {out_dir})") from exc
-            end_survey(sinks, stats, "complete", fruit_stage)
-            if signals is not None:
-                signals.end_written()
     return stats, outputs
+
+
+def _no_op() -> None:
+    pass
 
 
 def _stopped_at_once(signals: SurveySignals, signum: int) -> str:

@@ -477,7 +477,7 @@ def _snapshot(root: Path) -> dict[Path, bytes]:
 
 @pytest.mark.parametrize("bad", [pytest.param(c, id=c.id, marks=c.marks) for c in CASES])
 def test_a_bad_input_is_one_line_naming_the_problem_and_loses_nothing(bad: Case, world: World, tmp_path: Path):
-    ws = Workspace(world, tmp_path, fresh_out=bad.mid_run or bad.in_run)
+    ws = Workspace(world, tmp_path, fresh_out=bad.mid_run)
     argv = bad.build(ws)
     before = _snapshot(tmp_path)
     result = runner.invoke(app, argv)

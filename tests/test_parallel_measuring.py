@@ -101,3 +101,15 @@ def test_one_worker_measures_on_the_calling_thread():
     chain = Chain()
     run(frames(5), chain, [ListSink()])
     assert chain.thread == threading.get_ident()
+
+
+def test_an_error_while_committing_stops_there_and_commits_nothing_more():
+    sink = ListSink()
+
+    def stop_after_three(result, stats):
+        if stats.frames == 3:
+            raise KeyboardInterrupt  # the caller's own code stops the survey
+
+    with pytest.raises(KeyboardInterrupt):
+        run(frames(40), Chain(), [sink], workers=2, make_measuring=Chain, on_frame=stop_after_three)
+    assert sink.frames == [0, 1, 2]

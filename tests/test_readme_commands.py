@@ -34,6 +34,10 @@ SKIP = {
     "fieldsize record --out row3.db3 --seconds 60": "needs a connected D4xx camera",
     "fieldsize calibrate on-chip": "needs a connected D4xx camera",
     "fieldsize review runs/row1": "opens the Rerun viewer, a desktop window",
+    "fieldsize bench memory INPUT --write docs/benchmarks/memory.md":
+        "surveys a 3000-frame recording twice in fresh processes (tests/test_rerun_memory.py checks the sink's part)",
+    "fieldsize bench signals --write docs/benchmarks/signals.md":
+        "ten signalled surveys of a 600-frame recording (tests/test_bench_signals.py runs three trials)",
     "fieldsize export runs/tree7 --out trays.csv --scheme trays-7kg":
         "needs mangoes in the user's own Kinect v2 folder: the stand-in frame (a TUM office scene) has no sized "
         "fruit to grade by mass",
@@ -53,6 +57,8 @@ REDUCED = {
         ["--seed", "1", "--frames", "10"],
     "fieldsize bench counting --random 5 --seed 0 --frames 60 --write docs/benchmarks/counting-random.md":
         ["--random", "1", "--frames", "10", "--random-frames", "3"],
+    "fieldsize bench onnx MODELS --photos PHOTOS --write docs/benchmarks/onnx.md": ["--repeats", "1"],
+    "fieldsize bench recording --write docs/benchmarks/recording.md": ["--frames", "10"],
     # Serves until interrupted; --seconds stops it.
     "fieldsize review runs/row1 --web": ["--seconds", "1"],
 }
@@ -74,10 +80,15 @@ def _labelled_photos(work: Path) -> str:
     return str(SHARED_DATA / "images" / "apples_labelled")
 
 
+def _onnx_models(work: Path) -> str:
+    return str(SHARED_DATA / "models" / "yolox_nano")
+
+
 # Placeholders for the user's own files: the argument, and what stands in for it (made in the working folder).
 STAND_INS = {
     "kinect_folder/": _tum_kinect_folder,
     "PHOTOS": _labelled_photos,
+    "MODELS": _onnx_models,
 }
 
 

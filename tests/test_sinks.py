@@ -131,6 +131,7 @@ def test_csv_columns_rounding_nan_and_flags(tmp_path: Path) -> None:
         "depth_valid_fraction": "0.876",
         "flags": "edge_cut",
         "track_id": "",  # no tracker
+        "outline_visible": "",  # the sampler measured no outline
     }
     assert [r[0] for r in rows[1:]] == ["0", "0", "2", "2", "2", "3", "4", "4"]  # frame 1 had no detections
     second = dict(zip(rows[0], rows[2]))

@@ -4,11 +4,13 @@ rewritten as each run ends."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import logging
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
+from fieldsize import run_lock
 from fieldsize.batch.batch_file import BATCH_FILE, BatchFile, RunEntry, earlier_entries
 from fieldsize.batch.inputs import expand_inputs
 from fieldsize.batch.plan import REFUSE, SURVEY, RunPlan, holds_run, make_plan
@@ -87,16 +89,18 @@ def _apply(entry: RunEntry, result: dict[str, Any]) -> None:
 def run_batch(
     specs: list[str], profile: str, out: Path, *, overrides: Sequence[str] = (), max_frames: int | None = None,
     rerun: bool | None = None, jobs: int | None = None, redo: bool = False, cluster: str | None = None,
-    display: Display | None = None,
+    display: Display | None = None, warn: Callable[[str], None] | None = None,
 ) -> BatchOutcome:
-    from fieldsize.batch.resources import default_jobs
-
+    """Survey every input into a run folder under `out`, holding `out`'s lock (fieldsize.run_lock) for the
+    whole batch: a second batch into the same folder is refused naming the first's PID; `warn` is told of
+    a lock taken over from a batch that is gone."""
     display = display or NoDisplay()
     if cluster:
         from fieldsize.batch.cluster import require_dask
 
         require_dask()
     inputs = expand_inputs(specs)
+    run_lock.check_free(out)  # before the profile's checks: another batch writing here is told at once
     if holds_run(out):
         raise ConfigError(f"{out} holds a single run: give the batch an --out of its own")
     spec, resolved = resolve_profile(profile, overrides)
@@ -104,6 +108,23 @@ def run_batch(
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise SinkError(f"cannot create output folder {out}: {exc.strerror}") from None
+    # One batch per folder: a second one would plan from, and rewrite, the batch.json the first is writing.
+    with run_lock.hold(out, warn or _log_warning, what="batch"):
+        return _run_locked(inputs, spec, resolved, out, max_frames=max_frames, rerun=rerun, jobs=jobs, redo=redo,
+                           cluster=cluster, display=display, profile=profile, overrides=overrides)
+
+
+def _log_warning(text: str) -> None:
+    logging.getLogger("fieldsize").warning("warning: %s", text)
+
+
+def _run_locked(
+    inputs: list[str], spec: ProfileSpec, resolved: dict[str, Any], out: Path, *, max_frames: int | None,
+    rerun: bool | None, jobs: int | None, redo: bool, cluster: str | None, display: Display, profile: str,
+    overrides: Sequence[str],
+) -> BatchOutcome:
+    from fieldsize.batch.resources import default_jobs
+
     batch_path = out / BATCH_FILE
     plans = make_plan(inputs, out, resolved, max_frames, redo, earlier_entries(batch_path))
     to_survey = [p for p in plans if p.action == SURVEY]

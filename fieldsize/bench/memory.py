@@ -214,7 +214,14 @@ def markdown(runs: Sequence[MemoryRun], input_spec: str | None, profile: str, fr
         "",
         "Without malloc_trim, RSS moves by a few MB either way with the allocator (freed image buffers are not "
         "always returned to the system). A survey also keeps "
-        "every sighting of every track (fieldsize.tracks.Sighting, about 450 bytes each as Python objects) for "
-        "the final fruit table: that is measured data and grows with the detections, Rerun on or off.",
+        "every sighting of every track for the final fruit table: that is measured data and grows with the "
+        "detections, Rerun on or off. A sighting (fieldsize.tracks.Sighting) is packed into one bytes object of "
+        "about 190 bytes (it was a frozen dataclass of Python floats and tuples, about 660). tracemalloc over "
+        "frames 150 to 450 of a 640x480 `row` survey (2.4 tracked detections a frame) found the Python heap "
+        "growing by 0.45 KiB per frame for the sightings (about 1.6 as dataclasses), 0.22 KiB per frame for the "
+        "survey's statistics (fieldsize.pipeline.SurveyStats: a Python float per sized detection for each of "
+        "height, width and mass) and about 0.15 KiB per frame for the rest (no single place above 0.05, some of "
+        "it the frame in flight): 0.8 KiB per frame, about 2.2 MiB over 2700 frames, before Rerun's own. Storing "
+        "SurveyStats' sizes as array('d') would take 0.16 KiB per frame off that.",
     ]
     return "\n".join(lines) + "\n"

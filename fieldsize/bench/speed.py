@@ -25,7 +25,8 @@ class SpeedResult:
     recording_mb: float
     bare_s: float = float("nan")  # the bare playback + align loop over the same frames, measured beside it
     bare_frames: int = 0
-    serial_s: float = float("nan")  # the same survey reading each frame when the loop asks (no read-ahead)
+    serial_s: float = float("nan")  # the same survey one thing at a time: no read-ahead, one measuring worker
+    one_worker_s: float = float("nan")  # with read-ahead, one measuring worker
 
     @property
     def ratio(self) -> float:
@@ -44,9 +45,11 @@ class SpeedResult:
             "",
             f"**{self.ratio:.2f} times the wall time of the bare playback + align loop** over the same recording, "
             f"measured in the same run ({self.bare_s:.2f} s for {self.bare_frames} frames, "
-            f"{self.bare_frames / self.bare_s:.1f} frames/s: a survey cannot read its input faster). Without "
-            f"reading ahead (each frame decoded when the loop asks for it) the survey took {self.serial_s:.2f} s, "
-            f"{self.serial_s / self.bare_s:.2f} times the bare loop. Load average at the start: {_load()}.",
+            f"{self.bare_frames / self.bare_s:.1f} frames/s: a survey cannot read its input faster), with "
+            f"{self.stats.workers} frames measured at once. With one measuring worker it took "
+            f"{self.one_worker_s:.2f} s ({self.one_worker_s / self.bare_s:.2f} times the bare loop); one thing at a "
+            f"time (one worker, each frame decoded when the loop asks for it) {self.serial_s:.2f} s "
+            f"({self.serial_s / self.bare_s:.2f} times). Load average at the start: {_load()}.",
             "",
             "| stage | ms per frame | share |",
             "|---|---:|---:|",
@@ -57,7 +60,9 @@ class SpeedResult:
         lines.append(f"| all stages | {total:.2f} | 100% |")
         lines.append("")
         lines.append("decode and align are pyrealsense2 playback and `rs.align`; track is the fruit stage (the tracker, "
-                     "and the periodic fruit tables); log is the CSV, fruits, Rerun and manifest sinks.")
+                     "and the periodic fruit tables); log is the CSV, fruits, Rerun and manifest sinks. With several "
+                     "measuring workers, detect, sample and size are each worker's own time, side by side: their "
+                     "sum is more than the wall time.")
         if self.stats.fruit_tables:
             s = self.stats
             lines.append("")
@@ -98,12 +103,13 @@ def bare_loop(input_spec: str, frames: int) -> tuple[float, int]:
 
 
 def run_speed(input_spec: str | None, profile: str, frames: int = 300) -> SpeedResult:
-    """The survey with read-ahead, the bare loop and the survey without read-ahead, one after the other
-    (so that the machine's load is as alike as it can be); the ratios are the figures."""
+    """The bare loop, the survey as it runs by default, with one measuring worker, and one thing at a time,
+    one after the other (so that the machine's load is as alike as it can be); the ratios are the figures."""
     input_spec = input_spec or str(bench_recording(frames))
     bare_s, bare_frames = bare_loop(input_spec, frames)
     with tempfile.TemporaryDirectory(prefix="fieldsize-bench-") as tmp:
         stats, outputs = survey(input_spec, profile, Path(tmp) / "ahead", max_frames=frames)
         size = outputs.recording.stat().st_size / 1e6 if outputs.recording and outputs.recording.exists() else 0.0
-        serial, _ = survey(input_spec, profile, Path(tmp) / "serial", max_frames=frames, read_ahead=0)
-    return SpeedResult(input_spec, profile, stats, size, bare_s, bare_frames, serial.wall_s)
+        one, _ = survey(input_spec, profile, Path(tmp) / "one", max_frames=frames, workers=1)
+        serial, _ = survey(input_spec, profile, Path(tmp) / "serial", max_frames=frames, read_ahead=0, workers=1)
+    return SpeedResult(input_spec, profile, stats, size, bare_s, bare_frames, serial.wall_s, one.wall_s)

@@ -1,4 +1,4 @@
-"""`fieldsize bench speed|accuracy|counting|export|detection|batch`: the benchmarks whose reports
+"""`fieldsize bench speed|accuracy|counting|export|detection|batch|recording|memory|signals|onnx`: the benchmarks whose reports
 docs/benchmarks/ keeps."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from fieldsize.profile_files import DEFAULT_PROFILE
 
 app = typer.Typer(
     help="Benchmarks: survey speed, location and size accuracy, fruit counting, export size classes, detection and "
-    "batch throughput. "
+    "batch throughput, recording size, memory over a long run, signals at random moments. "
     "Each prints a Markdown report; --write also saves it (docs/benchmarks/ keeps them).",
     no_args_is_help=True,
 )
@@ -270,3 +270,28 @@ def onnx(
     chosen = sorted(p for p in photos.iterdir() if p.suffix.lower() in COLOR_SUFFIXES)[:6] if photos else []
     timings, notes = run_onnx_speed(files, chosen, repeats)
     _emit(markdown(timings, notes, chosen, repeats, _command_line()), write)
+
+
+@app.command("signals")
+@handle_errors
+def signals(
+    input: Annotated[str | None, typer.Argument(
+        metavar="INPUT", help="Recording to survey (default: a cached synthetic 600-frame row).",
+    )] = None,
+    profile: Annotated[str, typer.Option("--profile", "-p")] = DEFAULT_PROFILE,
+    trials: Annotated[int, typer.Option("--trials", "-t", min=1, help="Signalled surveys (SIGINT, SIGTERM, SIGHUP in turn).")] = 10,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the signals' order and moments.")] = 0,
+    frames: Annotated[int | None, typer.Option("--frames", "-n", min=1, help="Frames per survey (default: all).")] = None,
+    write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
+) -> None:
+    """SIGINT, SIGTERM and SIGHUP at seeded random moments of a survey (child processes): per trial the exit code,
+    frames committed and whether `review --summary` accepts what it left."""
+    from fieldsize.bench.signals import markdown, run_signals
+
+    if input is None:
+        from fieldsize.bench.speed import bench_recording
+
+        input = str(bench_recording(600))
+    ref, results = run_signals(input, profile, trials, seed, frames,
+                               progress=lambda what: err_console.print(what, markup=False, emoji=False))
+    _emit(markdown(ref, results, input, profile, seed, _command_line()), write)

@@ -116,8 +116,13 @@ def survey_command(
         "Checked as the profile is; recorded in manifest.json.",
     )] = None,
     overwrite: Annotated[bool, typer.Option(
-        "--overwrite", help="Replace the run already in --out (its files are removed first). One input only.",
+        "--overwrite", help="Replace the run already in --out: its files are kept aside until this run's first "
+        "frame, then removed; put back if this run ends before one. One input only.",
     )] = False,
+    workers: Annotated[int | None, typer.Option(
+        "--workers", "-w", min=1, help="Frames measured at once, each on a thread with plugins of its own "
+        "(default: 2 with two cores or more; 1 measures each frame before reading the next). Results are the same.",
+    )] = None,
     jobs: Annotated[int | None, typer.Option(
         "--jobs", "-j", min=1, help="Batch: surveys at once, each in its own process "
         "(default: the cores, fewer when memory is short: about 1.5 GB each).",
@@ -147,6 +152,8 @@ def survey_command(
         if overwrite:
             raise ConfigError("--overwrite is for one input: in a batch unfinished runs are surveyed again anyway, "
                               "and --redo replaces complete ones")
+        if workers is not None:
+            raise ConfigError("--workers is for one input: a batch runs its surveys side by side (--jobs)")
         if address and not _dask_installed():
             from fieldsize.batch.cluster import INSTALL_HINT
 
@@ -156,7 +163,7 @@ def survey_command(
     for flag, given in (("--redo", redo), ("--jobs", jobs is not None)):
         if given:
             raise ConfigError(f"{flag} is for a batch (several inputs); for one input, --overwrite replaces its run")
-    _survey_one(specs[0] if specs else None, profile, out, max_frames, no_rerun, quiet, overrides, overwrite)
+    _survey_one(specs[0] if specs else None, profile, out, max_frames, no_rerun, quiet, overrides, overwrite, workers)
 
 
 def _dask_installed() -> bool:
@@ -170,7 +177,7 @@ def _dask_installed() -> bool:
 
 def _survey_one(
     input: str | None, profile: str, out: Path | None, max_frames: int | None, no_rerun: bool, quiet: bool,
-    overrides: list[str] | None, overwrite: bool,
+    overrides: list[str] | None, overwrite: bool, workers: int | None = None,
 ) -> None:
     from fieldsize.sources.resolve import resolve_source
 
@@ -201,6 +208,7 @@ def _survey_one(
             on_warning=lambda text: err_console.print(f"[yellow]warning:[/] {text}", emoji=False),
             overrides=overrides or (),
             overwrite=overwrite,
+            workers=workers,
         )
     console.print(summary_table(stats, outputs))
 
@@ -215,7 +223,8 @@ def _survey_batch(
     out_dir = out or Path("fieldsize-runs") / time.strftime("batch-%Y%m%d-%H%M%S")
     with BatchProgress(err_console, quiet=quiet) as progress:
         outcome = run_batch(specs, profile, out_dir, overrides=overrides, max_frames=max_frames,
-                            rerun=False if no_rerun else None, jobs=jobs, redo=redo, cluster=cluster, display=progress)
+                            rerun=False if no_rerun else None, jobs=jobs, redo=redo, cluster=cluster, display=progress,
+                            warn=lambda text: err_console.print(f"[yellow]warning:[/] {text}", emoji=False))
     console.print(batch_table(outcome.runs))
     counts = ", ".join(f"{outcome.count(status)} {status}" for status in
                        ("complete", "skipped", "failed", "refused", "interrupted") if outcome.count(status))

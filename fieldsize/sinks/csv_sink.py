@@ -45,7 +45,13 @@ COLUMNS: dict[str, int | None] = {
     "depth_valid_fraction": 3,
     "flags": None,
     "track_id": None,  # empty without a tracker; -1 for a detection no track took
+    "outline_visible": 3,  # share of an occluded fruit's outline seen (samplers that measure it), for `fuse`
 }
+# Columns of older files, which still read: before outline_visible, and before tracking too.
+OLDER_COLUMNS = (
+    [c for c in COLUMNS if c != "outline_visible"],
+    [c for c in COLUMNS if c not in ("outline_visible", "track_id")],
+)
 # Added after COLUMNS when the survey's calibration has a mount (the world stage: fieldsize.world).
 WORLD_COLUMNS: dict[str, int | None] = {"world_x_mm": 2, "world_y_mm": 2, "world_z_mm": 2}
 TEXT_COLUMNS = ("class_name", "flags")
@@ -63,6 +69,7 @@ def frame_rows(result: FrameResult, world_columns: bool = False) -> list[list[st
     flags = result.flags
     columns = {**COLUMNS, **WORLD_COLUMNS} if world_columns else COLUMNS
     world = meas.world_mm if meas.world_mm is not None else np.full((len(result), 3), math.nan)
+    visible = samples.outline_visible if samples.outline_visible is not None else np.full(len(result), math.nan)
     rows = []
     for i in range(len(result)):
         values: dict[str, Any] = {
@@ -84,6 +91,7 @@ def frame_rows(result: FrameResult, world_columns: bool = False) -> list[list[st
             "depth_valid_fraction": samples.valid_fraction[i],
             "flags": Flag.describe(int(flags[i])),
             "track_id": "" if det.track_id is None else str(int(det.track_id[i])),
+            "outline_visible": visible[i],
             "world_x_mm": world[i, 0],
             "world_y_mm": world[i, 1],
             "world_z_mm": world[i, 2],
@@ -189,7 +197,8 @@ def read_detections_csv(path: str | Path) -> list[dict[str, Any]]:
     """The rows of a detections.csv: `frame` and `track_id` int (-1 if empty), text columns str, every other
     column float (NaN if empty).
 
-    The world columns are read when the file has them; a file from before tracking (no track_id) reads too.
+    The world columns are read when the file has them; a file from before outline_visible, or from before
+    tracking (no track_id either), reads too.
     """
     path = Path(path)
     try:
@@ -198,8 +207,8 @@ def read_detections_csv(path: str | Path) -> list[dict[str, Any]]:
             names = reader.fieldnames or []
             base = [c for c in names if c not in WORLD_COLUMNS]
             world = [c for c in names if c in WORLD_COLUMNS]
-            older = [c for c in COLUMNS if c != "track_id"]  # files written before tracking
-            if base not in (list(COLUMNS), older) or world not in ([], list(WORLD_COLUMNS)) or names[: len(base)] != base:
+            older = OLDER_COLUMNS[-1]
+            if base not in (list(COLUMNS), *OLDER_COLUMNS) or world not in ([], list(WORLD_COLUMNS)) or names[: len(base)] != base:
                 missing = [c for c in older if c not in names]
                 what = f"it lacks columns {', '.join(missing)}" if missing and len(missing) < len(older) else "its header is not that of one"
                 raise SourceError(f"{path}: not a fieldsize detections CSV ({what})")

@@ -29,7 +29,7 @@ from fieldsize.geometry import box_iou
 from fieldsize.protocols import PluginConfig
 from fieldsize.tracks import UNRELIABLE_CENTRE, Sighting, Track, sightings
 from fieldsize.types import Flag, FrameResult
-from fieldsize_builtin.trackers._fragments import MergeRule, merge_fragments
+from fieldsize_builtin.trackers._fragments import FragmentCache, MergeRule, merge_fragments
 
 if TYPE_CHECKING:
     from fieldsize.camera_motion import CameraPath
@@ -131,6 +131,7 @@ class Iou3dTracker:
         self._ended: list[Track] = []
         self._next_id = 0
         self._frames = 0  # frames seen: a single frame (a photo) confirms every track it started
+        self._fragments = FragmentCache()  # arrays of the tracks unchanged since the last join
 
     def update(self, result: FrameResult) -> np.ndarray:
         frame = result.frame.index
@@ -239,7 +240,7 @@ class Iou3dTracker:
         c = self.config
         rule = MergeRule(c.merge_max_gap, c.merge_max_overlap, c.merge_gate_mm, c.merge_size_tolerance, c.merge_window,
                          c.merge_max_gap_cut, c.merge_concurrent_gate)
-        return merge_fragments(tracks, rule, path)
+        return merge_fragments(tracks, rule, path, self._fragments)
 
     def finish(self) -> list[Track]:
         # a single frame (a photo) could never confirm a track: there every detection started one is a fruit
