@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -156,3 +157,11 @@ def assert_one_line_error(result, *fragments) -> None:
     assert lines[0].startswith("error: "), text
     for fragment in fragments:
         assert fragment in lines[0], text
+
+
+def detections_only(run: Path, into: Path) -> Path:
+    """A copy of a run's detections.csv and manifest.json alone in `into` (what `fieldsize fuse` rebuilds from)."""
+    into.mkdir()
+    for name in ("detections.csv", "manifest.json"):
+        shutil.copy(run / name, into / name)
+    return into

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from conftest import assert_one_line_error
+from conftest import assert_one_line_error, detections_only
 from fieldsize.cli.app import app
 from fieldsize.rebuild import RecordedTracks, flags_of, rebuild_fruit_table, tracks_of
 from fieldsize.sinks.csv_sink import read_detections_csv
@@ -30,17 +30,10 @@ def complete_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("HOME", str(folder))
         rec = generate("row", folder / "row.db3", frames=60, seed=2)
-        # Occluded sightings weigh nothing here, so that the share of their outline seen (which detections.csv
-        # does not record) cannot matter: the rebuilt table must then equal the survey's to the CSV's rounding.
+        # Occluded sightings weigh nothing here, so that the share of their outline seen cannot matter: the
+        # rebuilt table must equal the survey's to the CSV's rounding (test_fuse_outline_visible: weighed).
         survey(str(rec.recording), "tomato-d435", folder / "run", rerun=False, overrides=["fusion.occluded_weight=0"])
     return folder / "run"
-
-
-def _detections_only(run: Path, into: Path) -> Path:
-    into.mkdir()
-    for name in ("detections.csv", "manifest.json"):
-        shutil.copy(run / name, into / name)
-    return into
 
 
 def _occluded_tracks(run: Path) -> set[int]:
@@ -49,7 +42,7 @@ def _occluded_tracks(run: Path) -> set[int]:
 
 @pytest.mark.slow
 def test_fuse_of_a_complete_runs_detections_gives_the_surveys_fruit_table(complete_run: Path, tmp_path: Path) -> None:
-    run = _detections_only(complete_run, tmp_path / "run")
+    run = detections_only(complete_run, tmp_path / "run")
     result = runner.invoke(app, ["fuse", str(run)])
     assert result.exit_code == 0, result.output
     survey_fruit = read_fruits_csv(complete_run / "fruits.csv")
@@ -93,11 +86,11 @@ def test_fuse_never_replaces_a_fruits_csv_unasked(complete_run: Path, tmp_path: 
 
 @pytest.mark.slow
 def test_fuse_says_what_it_cannot_rebuild_from(complete_run: Path, tmp_path: Path) -> None:
-    run = _detections_only(complete_run, tmp_path / "run")
+    run = detections_only(complete_run, tmp_path / "run")
     (run / "manifest.json").unlink()
     assert_one_line_error(runner.invoke(app, ["fuse", str(run)]), "manifest.json is missing")
 
-    run = _detections_only(complete_run, tmp_path / "untracked")
+    run = detections_only(complete_run, tmp_path / "untracked")
     manifest = json.loads((run / "manifest.json").read_text())
     manifest["plugins"].pop("tracker")
     manifest["profile"]["tracker"] = None
@@ -105,7 +98,7 @@ def test_fuse_says_what_it_cannot_rebuild_from(complete_run: Path, tmp_path: Pat
     assert_one_line_error(runner.invoke(app, ["fuse", str(run)]), "no tracker")
     assert not (run / "fruits.csv").exists()
 
-    run = _detections_only(complete_run, tmp_path / "nul")
+    run = detections_only(complete_run, tmp_path / "nul")
     with open(run / "detections.csv", "ab") as f:
         f.write(b"1,\0\0\0\n")
     assert_one_line_error(runner.invoke(app, ["fuse", str(run)]), "detections.csv is corrupt")

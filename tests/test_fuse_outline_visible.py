@@ -6,12 +6,12 @@ from __future__ import annotations
 
 import csv
 import math
-import shutil
 from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
+from conftest import detections_only
 from fieldsize.cli.app import app
 from fieldsize.sinks.csv_sink import COLUMNS, read_detections_csv
 from fieldsize.sinks.fruits_csv import read_fruits_csv
@@ -32,13 +32,6 @@ def occluded_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder / "run"
 
 
-def _detections_only(run: Path, into: Path) -> Path:
-    into.mkdir()
-    for name in ("detections.csv", "manifest.json"):
-        shutil.copy(run / name, into / name)
-    return into
-
-
 def _assert_same_table(survey_csv: Path, rebuilt_csv: Path, tolerance_mm: float) -> None:
     survey_fruit, rebuilt = read_fruits_csv(survey_csv), read_fruits_csv(rebuilt_csv)
     assert [f.fruit_id for f in rebuilt] == [f.fruit_id for f in survey_fruit]
@@ -55,7 +48,7 @@ def test_fuse_reproduces_fruits_csv_where_occluded_sightings_count(occluded_run:
     occluded = [r for r in rows if "occluded" in r["flags"] and r["track_id"] >= 0]
     assert occluded and all(math.isfinite(r["outline_visible"]) for r in occluded)  # the case is covered
     assert any(r["outline_visible"] < 0.99 for r in occluded)  # and its share of the outline matters
-    run = _detections_only(occluded_run, tmp_path / "run")
+    run = detections_only(occluded_run, tmp_path / "run")
     result = runner.invoke(app, ["fuse", str(run)])
     assert result.exit_code == 0, result.output
     assert "approximation" not in result.output and "occluded_weight" not in result.output
@@ -65,7 +58,7 @@ def test_fuse_reproduces_fruits_csv_where_occluded_sightings_count(occluded_run:
 
 @pytest.mark.slow
 def test_a_detections_csv_from_before_the_column_rebuilds_with_its_note(occluded_run: Path, tmp_path: Path) -> None:
-    run = _detections_only(occluded_run, tmp_path / "older")
+    run = detections_only(occluded_run, tmp_path / "older")
     with open(occluded_run / "detections.csv", newline="") as f:
         table = list(csv.reader(f))
     drop = table[0].index("outline_visible")
