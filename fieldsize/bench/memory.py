@@ -219,9 +219,10 @@ def markdown(runs: Sequence[MemoryRun], input_spec: str | None, profile: str, fr
         "about 190 bytes (it was a frozen dataclass of Python floats and tuples, about 660). tracemalloc over "
         "frames 150 to 450 of a 640x480 `row` survey (2.4 tracked detections a frame) found the Python heap "
         "growing by 0.45 KiB per frame for the sightings (about 1.6 as dataclasses), 0.22 KiB per frame for the "
-        "survey's statistics (fieldsize.pipeline.SurveyStats: a Python float per sized detection for each of "
-        "height, width and mass) and about 0.15 KiB per frame for the rest (no single place above 0.05, some of "
-        "it the frame in flight): 0.8 KiB per frame, about 2.2 MiB over 2700 frames, before Rerun's own. Storing "
-        "SurveyStats' sizes as array('d') would take 0.16 KiB per frame off that.",
+        "survey's statistics (fieldsize.pipeline.SurveyStats: then a Python float per sized detection for each "
+        "of height, width and mass, now array('d'), 8 bytes each) and about 0.15 KiB per frame for the rest (no "
+        "single place above 0.05, some of it the frame in flight). That accounts for about 0.7 KiB per frame; a "
+        "whole survey grows by more (the survey rows, where measured), and where the rest goes is not yet found: "
+        "the fruit stage's caches and camera path, which grow with the tracks, are the next place to look.",
     ]
     return "\n".join(lines) + "\n"
