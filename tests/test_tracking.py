@@ -530,3 +530,14 @@ def test_a_track_hidden_in_a_detection_not_judged_fruit_is_not_kept(verdict):
         else:
             t.update(frame_result(k, [left, right], [(-20, 0, 600), (40, 0, 600)]))
     assert [len(track.sightings) for track in t.finish()] == [10, 6]
+
+
+def test_a_piece_of_a_fruit_hidden_in_that_fruits_own_box_is_not_kept():
+    # The detector splits a fruit's blush off now and then: the piece's track, inside the box of the fruit's
+    # own track, ends when the piece joins its whole again, so it never becomes a second fruit.
+    t = tracker(min_hits=3, merge_fragments=False)
+    whole, piece = box_at(300, half=40), box_at(290, half=15)
+    for k in range(12):
+        boxes = [whole, piece] if k % 2 == 0 else [whole]
+        t.update(frame_result(k, boxes, [(-20, 0, 600), (-30, 0, 590)][: len(boxes)]))
+    assert [len(track.sightings) for track in t.finish()] == [12]

@@ -64,18 +64,31 @@ class _State:
 
 MERGED_COVER = 0.7  # share of a track's box that a detection covers for the track to be hidden in it
 MERGED_GROWTH = 1.5  # how much larger than the track's box that detection is: it holds more than this fruit
+MERGED_APART = 0.5  # the track that took it was expected over at most this share of the track's box: a neighbour
 
 
-def _hidden_in_merged(box: np.ndarray, xyxy: np.ndarray, ids: np.ndarray, seen: list[Sighting]) -> bool:
-    """Whether `box` lies inside a larger detection that a track took this frame and that the depth check
-    (where the profile has one) judged to be fruit: the fruit there was merged with its neighbour, not lost."""
+def _covered(box: np.ndarray, by: np.ndarray) -> float:
+    """The share of `box` that `by` covers."""
+    area = max(float((box[2] - box[0]) * (box[3] - box[1])), 1e-9)
+    inside = max(min(box[2], by[2]) - max(box[0], by[0]), 0.0) * max(min(box[3], by[3]) - max(box[1], by[1]), 0.0)
+    return inside / area
+
+
+def _hidden_in_merged(box: np.ndarray, xyxy: np.ndarray, ids: np.ndarray, seen: list[Sighting],
+                      before: dict[int, np.ndarray]) -> bool:
+    """Whether `box` lies inside a larger detection that a track took this frame, one the depth check (where
+    the profile has one) judged to be fruit, and that track was expected beside `box`, not over it: the
+    fruit there was merged with its neighbour, not lost. (A piece of a fruit inside its own fruit's box is
+    a fragment that joined its whole again: it ends, as any other miss.)"""
     area = max(float((box[2] - box[0]) * (box[3] - box[1])), 1e-9)
     for d in np.flatnonzero(ids >= 0):
         if seen[d].flags & UNJUDGED_OR_NOT_FRUIT:
             continue
         x1, y1, x2, y2 = xyxy[d]
-        inside = max(min(box[2], x2) - max(box[0], x1), 0.0) * max(min(box[3], y2) - max(box[1], y1), 0.0)
-        if inside >= MERGED_COVER * area and (x2 - x1) * (y2 - y1) >= MERGED_GROWTH * area:
+        taker = before.get(int(ids[d]))
+        if taker is not None and _covered(box, taker) >= MERGED_APART:
+            continue
+        if _covered(box, xyxy[d]) >= MERGED_COVER and (x2 - x1) * (y2 - y1) >= MERGED_GROWTH * area:
             return True
     return False
 
@@ -143,6 +156,7 @@ class Iou3dTracker:
         high = np.flatnonzero(confidence >= self.config.high_confidence)
         low = np.flatnonzero((confidence < self.config.high_confidence) & (confidence >= self.config.low_confidence))
         matched_tracks: set[int] = set()
+        before = {s.track.track_id: s.predicted_box(frame) for s in self._active}  # where each track was expected
         for candidates in (high, low):
             free = [t for t in range(len(self._active)) if t not in matched_tracks]
             for t, d in self._associate(free, candidates, det.xyxy, seen, frame):
@@ -154,7 +168,7 @@ class Iou3dTracker:
             if t not in matched_tracks:
                 state.misses += 1
                 if state.hits < self.config.min_hits:
-                    hidden = _hidden_in_merged(state.predicted_box(frame), det.xyxy, ids, seen)
+                    hidden = _hidden_in_merged(state.predicted_box(frame), det.xyxy, ids, seen, before)
                     if not hidden or state.misses > self.config.tentative_max_misses:
                         continue
                 elif state.misses > self.config.max_misses:
