@@ -273,27 +273,33 @@ def run(
     if workers > 1 and make_measuring is not None:
         factory = make_measuring
         pool = OrderedPool(lambda: measured_by(factory()), workers, workers + 1)
-        waiting: Iterator[Any] = pool.map(arriving())  # results: the workers measure while this thread waits
-    else:
-        waiting = arriving()  # frames: measured here, outside the interruptible wait, so a frame always finishes
+        pool.feed(arriving())
+    incoming = arriving() if pool is None else None
     measure = measured_by(measuring)
     try:
         while True:
             try:
                 with interruptible():
-                    item = next(waiting)
+                    if pool is not None:
+                        more = pool.wait()  # the workers measure while this thread waits; nothing is taken yet
+                    else:
+                        frame = next(incoming)  # type: ignore[arg-type]
             except StopIteration:
                 break
             except BaseException:
                 # A signal while waiting for the workers: the frames they were measuring are finished and kept.
-                # (A frame that failed, or an error raised while committing, ends the run where it is.)
-                if pool is not None and pool.failed is None:
+                if pool is not None:
                     for result in pool.close():
                         commit(result)
                 raise
             finally:
                 stats.wall_s = time.perf_counter() - start
-            commit(item if pool is not None else measure(item))
+            if pool is None:
+                commit(measure(frame))  # measured here, outside the interruptible wait: a frame always finishes
+            elif not more:
+                break
+            else:
+                commit(pool.take())  # a frame that failed raises here and ends the run at the frame before it
     finally:
         if pool is not None:
             pool.close()

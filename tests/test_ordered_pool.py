@@ -77,6 +77,23 @@ def test_stopping_early_hands_back_what_was_in_flight():
     assert pool.close() == []
 
 
+def test_an_interrupt_after_a_wait_takes_nothing():
+    pool = OrderedPool(lambda: lambda item: item * 10, workers=2, window=3)
+    pool.feed(range(100))
+    assert pool.wait() and pool.take() == 0
+    assert pool.wait()  # the next is ready, and an interrupt strikes before it is taken
+    assert pool.close() == [10, 20, 30]
+
+
+def test_wait_says_when_no_item_is_left():
+    pool = OrderedPool(lambda: lambda item: item, workers=2, window=2)
+    pool.feed(range(3))
+    taken = []
+    while pool.wait():
+        taken.append(pool.take())
+    assert taken == [0, 1, 2] and not pool.wait() and pool.close() == []
+
+
 def test_a_window_smaller_than_the_workers_is_refused():
     with pytest.raises(ValueError):
         OrderedPool(lambda: lambda item: item, workers=3, window=2)

@@ -90,6 +90,34 @@ def test_an_interrupt_keeps_the_frames_in_flight():
     assert sink.frames == list(range(len(sink.frames))) and len(sink.frames) > 9
 
 
+def interrupted_leaving(wait: int):
+    """A signal that strikes as the wait is over, while still in the interruptible region: the result the
+    wait was for is ready by then."""
+    left = 0
+
+    @contextlib.contextmanager
+    def interruptible():
+        nonlocal left
+        yield
+        left += 1
+        if left == wait:
+            raise Stop
+
+    return interruptible
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("at", [1, 2, 5, 10])
+def test_an_interrupt_as_a_wait_ends_loses_no_frame(workers, at):
+    """A CI run once wrote frames 0, 1, 2 and 4 of a signalled survey: the result of frame 3 had left the
+    pool when the signal struck. The frames written must be 0..n-1 whenever the signal comes."""
+    sink = ListSink()
+    with pytest.raises(Stop):
+        run(frames(40), Chain(), [sink], workers=workers, make_measuring=Chain, interruptible=interrupted_leaving(at))
+    assert sink.frames == list(range(len(sink.frames)))
+    assert len(sink.frames) >= (at - 1 if workers == 1 else at)  # with workers, the frame waited for is kept
+
+
 def test_a_frame_that_fails_ends_the_survey_at_the_frame_before_it():
     sink = ListSink()
     with pytest.raises(RuntimeError, match="frame 12"):
