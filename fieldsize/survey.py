@@ -30,6 +30,7 @@ from fieldsize.depth_check import DepthCheck
 from fieldsize.earlier_run import RUN_FILES, RUN_MARKERS, EarlierRun, leftovers
 from fieldsize.errors import FieldsizeError, SinkError, SourceError
 from fieldsize.fruit_stage import FruitStage
+from fieldsize.heap import limit_malloc_arenas
 from fieldsize.pipeline import Measuring, SurveyStats, run
 from fieldsize.read_ahead import DEPTH as READ_AHEAD
 from fieldsize.read_ahead import ReadAhead
@@ -265,6 +266,7 @@ def _survey(
 ) -> tuple[SurveyStats, SurveyOutputs]:
     run_lock.check_free(out_dir)
     check_out_dir(out_dir, overwrite)
+    limit_malloc_arenas()  # before the survey's threads start: flat memory over a long run
     prof, prof_path = profiles.load(profile_name, overrides)
     gate: GateResult | None = check_gate(prof.calibration, prof_path.parent) if prof.calibration else None
     detector, sampler, sizer = profiles.build_plugins(prof)

@@ -150,7 +150,9 @@ def child_main(spec_json: str) -> None:
 
 
 def _run_child(spec: dict) -> dict:
-    code = f"from fieldsize.bench.memory import child_main; child_main({json.dumps(json.dumps(spec))})"
+    # As `fieldsize survey` does, the arenas are capped before any import starts a thread (fieldsize.heap).
+    code = ("from fieldsize.heap import limit_malloc_arenas; limit_malloc_arenas(); "
+            f"from fieldsize.bench.memory import child_main; child_main({json.dumps(json.dumps(spec))})")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     if proc.returncode != 0:
         from fieldsize.errors import FieldsizeError

@@ -12,6 +12,7 @@ import typer
 from typer.core import TyperOption
 
 from fieldsize import __version__
+from fieldsize.heap import limit_malloc_arenas
 from fieldsize.cli import bench, calibrate, export, fuse, plugins, profiles, record, review, survey, synth
 
 
@@ -70,6 +71,7 @@ def _root(
 
 
 def main() -> None:
+    limit_malloc_arenas()  # first, before an import starts threads: glibc fixes its arena limit then
     app()
 
 
