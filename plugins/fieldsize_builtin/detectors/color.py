@@ -25,9 +25,9 @@ flagged shape_rejected; a sizer can refit the same ellipse from the detection's 
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
-from dataclasses import dataclass
 from typing import Annotated
 
 import cv2
@@ -40,6 +40,7 @@ from fieldsize.protocols import PluginConfig
 from fieldsize.types import Detections, Flag, Frame
 from fieldsize_builtin._color_ranges import ColorRange, Degrees, Unit
 from fieldsize_builtin._common import moment_ellipse
+from fieldsize_builtin.detectors._depth_grow import Grown, grow_in_depth
 from fieldsize_builtin.detectors._depth_split import (
     D435_BASELINE_MM,
     D435_FOCAL_PX,
@@ -52,6 +53,7 @@ from fieldsize_builtin.detectors._highlights import fill_clipped_highlights
 log = logging.getLogger("fieldsize")
 LabChroma = Annotated[float, Field(ge=-128.0, le=127.0)]
 AreaPx = Annotated[int, Field(ge=1, le=10_000_000)]
+SEED_AREA_SHARE = 0.25  # with grow_in_depth: the least patch area, as a share of min_area_px
 _OTSU_CONTEXT_PX = 31  # how far around the candidates Otsu looks for background, in full-frame pixels
 _DISK_1 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))  # a disk of radius 1: the 4-neighbour cross
 
@@ -105,11 +107,12 @@ class EllipseTests(PluginConfig):
         )
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class _Component:
     box: tuple[int, int, int, int]  # x1, y1, x2, y2 in full-frame pixel-edge coordinates
     mask: np.ndarray  # bool, the box's size: the component's pixels with holes filled
     solidity: float
+    seed: bool = False  # smaller than a fruit: kept only if it grows to one in depth (grow_in_depth)
 
 
 _Labels = tuple[int, np.ndarray, np.ndarray]  # connectedComponentsWithStats' count, labels and stats
@@ -120,7 +123,7 @@ def _label(mask: np.ndarray) -> _Labels:
     return n, labels, stats
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class _Window:
     """The part of the working mask (rows y0:y1, columns x0:x1 of `mask_shape`) that holds every candidate pixel
     with a margin around them."""
@@ -603,6 +606,18 @@ class ColorDetector:
             "resolution, and every pixel option (kernels, areas, widths) stays in full-frame pixels. None = "
             "always full resolution (or `downscale`).",
         )
+        grow_in_depth: bool = Field(
+            False,
+            description="Grow each blob over the depth surface it lies on, to the fruit's rim, where the colour "
+            "covers part of the fruit only (a breaker's blush, a face in shadow): kept where the growth stops by "
+            "itself within grow_max_mm, is convex and larger than the blob; needs depth aligned to colour.",
+        )
+        grow_max_mm: float = Field(
+            120.0,
+            gt=0.0,
+            le=1000.0,
+            description="The largest fruit across (mm): a growth that runs farther from its blob has left the fruit.",
+        )
         max_detections: int | None = Field(
             None,
             ge=1,
@@ -638,6 +653,7 @@ class ColorDetector:
         self._area_scale = 1.0
         self._set_weak_kernels()
         self._fx: float | None = None
+        self._seeding = False  # this frame: grow_in_depth with depth, so patches smaller than a fruit are kept
         self._warned_cap = False
 
     def _set_scale(self, s: float) -> None:
@@ -731,7 +747,8 @@ class ColorDetector:
         if not rest.any():  # nothing pale enough to be a fruit of its own: the common case, kept cheap
             return rest
         _, labels, stats = strong_labels
-        large = stats[:, cv2.CC_STAT_AREA] * pixel_area >= self.config.min_area_px * self._area_scale
+        smallest = self.config.min_area_px * self._area_scale * (SEED_AREA_SHARE if self._seeding else 1.0)
+        large = stats[:, cv2.CC_STAT_AREA] * pixel_area >= smallest
         large[0] = False
         if not large.any():
             return cv2.morphologyEx(weak, cv2.MORPH_OPEN, self._weak_opening)
@@ -812,10 +829,12 @@ class ColorDetector:
         sy, sx = h / window.mask_shape[0], w / window.mask_shape[1]
         area = stats[1:, cv2.CC_STAT_AREA] * (sx * sy)
         low, high = self.config.min_area_px * self._area_scale, self.config.max_area_px * self._area_scale
+        # With growth in depth the smallest area is the fruit's: a smaller patch of colour may grow to one.
+        smallest = low * SEED_AREA_SHARE if self._seeding else low
         # Too large a blob may be fruit merged with fruit-coloured background that depth can cut away: with
         # depth to split it, the largest area applies to its parts, not to it.
         splittable = depth is not None and self.config.split_depth_edges
-        keep = np.flatnonzero((area >= low) & ((area <= high) | splittable)) + 1
+        keep = np.flatnonzero((area >= smallest) & ((area <= high) | splittable)) + 1
         out = []
         for label in keep:
             x, y, bw, bh = (int(v) for v in stats[label, :4])
@@ -834,7 +853,8 @@ class ColorDetector:
                            if part.sum() * (sx * sy) <= high)
                 continue
             if area[label - 1] <= high:
-                out.append(self._scaled(whole, (x, y, bw, bh), solidity, sx, sy, full_shape))
+                component = self._scaled(whole, (x, y, bw, bh), solidity, sx, sy, full_shape)
+                out.append(dataclasses.replace(component, seed=True) if area[label - 1] < low else component)
         return out
 
     @staticmethod
@@ -859,6 +879,64 @@ class ColorDetector:
         return self._scaled(roi, (x + int(c0), y + int(r0), int(c1 - c0), int(r1 - r0)), _solidity(roi), sx, sy,
                             full_shape)
 
+    def _grown(self, components: list[_Component], frame: Frame) -> list[_Component | None]:
+        """Each component grown to the fruit's rim along its depth surface, where that growth is a fruit
+        (fieldsize_builtin.detectors._depth_grow). None for a seed (a patch smaller than a fruit) that grew
+        to no fruit of the smallest area, and for a patch lying mostly on a fruit that a larger patch grew
+        to already (two blush patches of one fruit are one fruit)."""
+        h, w = frame.shape
+        claimed = np.zeros((h, w), np.int32)
+        for i, c in enumerate(components, start=1):
+            x1, y1, x2, y2 = c.box
+            claimed[y1:y2, x1:x2][c.mask] = i
+        depth_mm = frame.depth.astype(np.float32) * np.float32(frame.depth_mm_per_unit)
+        depth_fx = frame.depth_intrinsics.fx if frame.depth_intrinsics is not None else frame.intrinsics.fx
+        low = self.config.min_area_px * self._area_scale
+        out: list[_Component | None] = list(components)
+        taken = np.zeros((h, w), bool)  # the fruit grown so far
+        for k in np.argsort([-int(np.count_nonzero(c.mask)) for c in components], kind="stable"):
+            c, label = components[k], int(k) + 1
+            x1, y1, x2, y2 = c.box
+            if np.count_nonzero(taken[y1:y2, x1:x2][c.mask]) > 0.5 * np.count_nonzero(c.mask):
+                out[k] = None
+                continue
+            grown = grow_in_depth(depth_mm, c.mask, c.box, claimed, label, frame.intrinsics, depth_fx,
+                                  self.config.grow_max_mm)
+            if grown is None:
+                out[k] = None if c.seed else c
+                continue
+            if c.seed and np.count_nonzero(grown.mask) < low:
+                out[k] = None
+                continue
+            grown = self._one_fruit(grown, c, depth_mm)
+            out[k] = _Component(grown.box, grown.mask, _solidity(grown.mask))
+            gx1, gy1, gx2, gy2 = grown.box
+            region = claimed[gy1:gy2, gx1:gx2]
+            region[grown.mask & (region == 0)] = label  # later patches grow around this fruit, not into it
+            taken[gy1:gy2, gx1:gx2] |= grown.mask
+        return out
+
+    def _one_fruit(self, grown: Grown, patch: _Component, depth_mm: np.ndarray) -> Grown:
+        """A growth that took a touching fruit with it, cut where the outline pinches (split_touching):
+        the part holding most of the patch."""
+        solidity = _solidity(grown.mask)
+        if not self.config.split_touching or solidity >= self.config.split_solidity:
+            return grown
+        gx1, gy1, gx2, gy2 = grown.box
+        min_radius = np.sqrt(self.config.min_area_px * self._area_scale / np.pi)
+        parts = split_touching(grown.mask, min_radius, self.config.split_neck_ratio, depth_mm[gy1:gy2, gx1:gx2],
+                               self._fx)
+        if len(parts) < 2:
+            return grown
+        own = np.zeros(grown.mask.shape, bool)
+        x1, y1, x2, y2 = patch.box
+        ox1, oy1, ox2, oy2 = max(x1, gx1), max(y1, gy1), min(x2, gx2), min(y2, gy2)
+        own[oy1 - gy1 : oy2 - gy1, ox1 - gx1 : ox2 - gx1] = patch.mask[oy1 - y1 : oy2 - y1, ox1 - x1 : ox2 - x1]
+        best = max(parts, key=lambda part: int(np.count_nonzero(part & own)))
+        ys, xs = np.nonzero(best)
+        r0, r1, c0, c1 = int(ys.min()), int(ys.max()) + 1, int(xs.min()), int(xs.max()) + 1
+        return Grown((gx1 + c0, gy1 + r0, gx1 + c1, gy1 + r1), best[r0:r1, c0:c1])
+
     def detect(self, frame: Frame) -> Detections:
         rgb = frame.color
         h, w = frame.shape
@@ -873,6 +951,7 @@ class ColorDetector:
         reference = self.config.areas_at_fx
         self._area_scale = 1.0 if reference is None else (frame.intrinsics.fx / reference) ** 2
         self._fx = frame.intrinsics.fx
+        self._seeding = self.config.grow_in_depth and bool(frame.depth.any())  # patches that may grow to fruit
         if s > 1:
             rgb = cv2.resize(rgb, (max(1, int(w / s)), max(1, int(h / s))), interpolation=cv2.INTER_AREA)
         strong, weak = self._colour_masks(rgb)
@@ -909,6 +988,13 @@ class ColorDetector:
         n = len(components)
         if n == 0:
             return Detections.empty()
+        if self._seeding:
+            grown = self._grown(components, frame)
+            n_strong = sum(c is not None for c in grown[:n_strong])
+            components = [c for c in grown if c is not None]
+            n = len(components)
+            if n == 0:
+                return Detections.empty()
         xyxy = np.array([c.box for c in components], np.float64)
         # np.zeros commits memory only for the pages written: each mask costs about its box's rows, not h * w.
         masks = np.zeros((n, h, w), bool)
