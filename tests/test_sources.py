@@ -743,3 +743,27 @@ def test_open_source_picks_the_source_from_the_input(recording, tmp_path):
     video.write_bytes(b"\x00" * 10)
     with pytest.raises(SourceError, match=r"unsupported input '.mp4'.*folder.*'live'.*\(\.db3 or \.bag\)"):
         open_source(str(video))
+
+
+def test_a_recording_the_sdk_kept_short_is_an_error_not_a_short_scene(tmp_path, monkeypatch):
+    """The SDK's recorder drops frames handed to it faster than it stores them, without a word: the writer
+    counts the closed file and says so."""
+    import fieldsize.sources.realsense as realsense
+
+    counted = []
+
+    def fewer(path):
+        counted.append(realsense._check_recording_file(Path(path)))
+        return counted[-1] - 2  # as if the recorder had dropped two
+
+    monkeypatch.setattr(realsense, "recorded_color_frames", fewer)
+    with pytest.raises(SourceError, match=r"kept 3 of the 5 frames written"):
+        write_recording(tmp_path / "short.db3", 5)
+    assert counted == [5]  # the file itself held every frame
+
+
+def test_a_written_recording_holds_every_frame_written(tmp_path):
+    from fieldsize.sources.realsense import recorded_color_frames
+
+    path = write_recording(tmp_path / "all.db3", 12)
+    assert recorded_color_frames(path) == 12

@@ -270,6 +270,11 @@ def _check_recording_file(path: Path) -> int | None:
     return int(color_frames)
 
 
+def recorded_color_frames(path: Path) -> int | None:
+    """How many colour frames a .db3 recording holds (None for a .bag); SourceError if it is not one."""
+    return _check_recording_file(Path(path))
+
+
 _METADATA_TIMESTAMP = re.compile(rb"(?:^|;|\x00)timestamp=([-+0-9.eE]+);")
 
 

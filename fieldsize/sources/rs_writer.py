@@ -2,10 +2,17 @@
 
 The file holds a depth stream and a colour stream with their own intrinsics, the depth units and the
 depth-to-colour extrinsic, exactly as a D4xx recording does, so playback exercises `rs.align`.
+
+The SDK's recorder stores frames on a thread of its own behind a bounded queue, and drops the oldest
+without a word when frames come faster than it stores them (300 640x480 frames written back to back:
+254 in the file). So frames are handed to it at most one per `pace_s`, and the file is counted once
+closed: a recording that holds fewer colour frames than were written is an error, never a short file
+that passes for the scene.
 """
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from types import TracebackType
 
@@ -45,6 +52,7 @@ class RealSenseWriter:
         fps: int = 30,
         device_name: str = "fieldsize synthetic D435",
         serial: str = "000000000000",
+        pace_s: float = 0.02,
     ) -> None:
         self.path = Path(path)
         if self.path.suffix != ".db3":
@@ -57,6 +65,8 @@ class RealSenseWriter:
         self.device_name = device_name
         self.serial = serial
         self.count = 0
+        self.pace_s = pace_s  # the least time between two frames handed to the recorder
+        self._last_write = -float("inf")
         self._keep: list[np.ndarray] = []  # the SDK reads pixel buffers asynchronously
 
     def __enter__(self) -> RealSenseWriter:
@@ -105,6 +115,10 @@ class RealSenseWriter:
             raise ValueError(f"colour must be uint8 ({ci.height}, {ci.width}, 3), got {color_rgb.dtype} {color_rgb.shape}")
         if depth.shape != (di.height, di.width) or depth.dtype != np.uint16:
             raise ValueError(f"depth must be uint16 ({di.height}, {di.width}), got {depth.dtype} {depth.shape}")
+        wait = self._last_write + self.pace_s - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        self._last_write = time.perf_counter()
         t_ms = (self.count / self.fps if timestamp_s is None else timestamp_s) * 1000.0
         depth = np.ascontiguousarray(depth)
         color = np.ascontiguousarray(color_rgb)
@@ -132,3 +146,13 @@ class RealSenseWriter:
         del self._recorder
         self._syncer = None
         self._keep.clear()
+        if exc_type is None and self.count:
+            from fieldsize.sources.realsense import recorded_color_frames
+
+            kept = recorded_color_frames(self.path)
+            if kept is not None and kept < self.count:
+                raise SourceError(
+                    f"{self.path}: the SDK's recorder kept {kept} of the {self.count} frames written (it drops "
+                    f"frames handed to it faster than it stores them); write them more slowly (pace_s, now "
+                    f"{self.pace_s} s)"
+                )
