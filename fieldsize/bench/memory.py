@@ -215,16 +215,18 @@ def markdown(runs: Sequence[MemoryRun], input_spec: str | None, profile: str, fr
         "per frame), so the 2 MB of issue 12 is not met reliably yet.",
         "",
         "Without malloc_trim, RSS moves by a few MB either way with the allocator (freed image buffers are not "
-        "always returned to the system). A survey also keeps "
-        "every sighting of every track for the final fruit table: that is measured data and grows with the "
-        "detections, Rerun on or off. A sighting (fieldsize.tracks.Sighting) is packed into one bytes object of "
-        "about 190 bytes (it was a frozen dataclass of Python floats and tuples, about 660). tracemalloc over "
-        "frames 150 to 450 of a 640x480 `row` survey (2.4 tracked detections a frame) found the Python heap "
-        "growing by 0.45 KiB per frame for the sightings (about 1.6 as dataclasses), 0.22 KiB per frame for the "
-        "survey's statistics (fieldsize.pipeline.SurveyStats: then a Python float per sized detection for each "
-        "of height, width and mass, now array('d'), 8 bytes each) and about 0.15 KiB per frame for the rest (no "
-        "single place above 0.05, some of it the frame in flight). That accounts for about 0.7 KiB per frame; a "
-        "whole survey grows by more (the survey rows, where measured), and where the rest goes is not yet found: "
-        "the fruit stage's caches and camera path, which grow with the tracks, are the next place to look.",
+        "always returned to the system). glibc gives each thread that allocates an arena of its own, and a "
+        "survey's threads (measuring workers, read-ahead, the recording's encoder, Rerun's writer) each keep "
+        "freed frames scattered in theirs: `fieldsize` caps the arenas at two before any import starts a thread "
+        "(fieldsize.heap), as these runs do. A survey keeps every sighting of every track for the final fruit "
+        "table: that is measured data and grows with the detections, Rerun on or off. A sighting "
+        "(fieldsize.tracks.Sighting) is packed into one bytes object of about 190 bytes. tracemalloc from frame "
+        "600 to 2700 of the survey below (Rerun off, 3.5 tracked detections a frame) found the Python heap "
+        "growing by 1.4 MiB for the sightings, 0.7 MiB for the fragment join's per-track caches "
+        "(trackers/_fragments.py) and 0.4 MiB for the fusion's (fieldsize/fusion.py), about 1.2 KiB per frame in "
+        "all, and nothing else above 0.1 MiB; glibc's own count of memory in use (mallinfo2) stayed within 66-75 "
+        "MiB from frame 300 to 2700, Rerun on or off. So under the 2 MB of issue 12 a survey cannot keep every "
+        "sighting in memory: the tracks that can no longer change (ended for longer than the fragment join "
+        "looks back) would have to be fused and their sightings let go, which is not built yet.",
     ]
     return "\n".join(lines) + "\n"
