@@ -124,19 +124,27 @@ def test_the_colour_detector_sizes_a_breaker_by_its_whole_fruit_only_when_asked(
     assert grown.mask[0].sum() > 0.9 * silhouette.sum()
 
 
-def test_a_blush_smaller_than_a_fruit_is_kept_only_where_it_grows_to_one():
-    """With growth in depth the smallest area is the fruit's: a blush below min_area_px on a fruit is found,
-    the same blush on a wall is not."""
+def breaker_on_wall() -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int]:
+    """A yellow-green breaker (skin not of fruit colour) in front of a wall of leaves: RGB to paint blushes
+    on, depth, the fruit's silhouette and its centre (row, column)."""
     depth, silhouette = sphere_on_wall_mm(INTR, CENTRE, RADIUS, 1100.0)
     rgb = np.zeros((INTR.height, INTR.width, 3), np.uint8)
     rgb[:] = (60, 110, 50)
     rgb[silhouette] = (150, 170, 60)
     ys, xs = np.nonzero(silhouette)
-    cy, cx = int(ys.mean()), int(xs.mean())
+    return rgb, depth, silhouette, int(ys.mean()), int(xs.mean())
+
+
+RED_RANGE = [{"hue_deg": [330, 60], "saturation": [0.4, 1.0], "value": [0.15, 1.0]}]
+
+
+def test_a_blush_smaller_than_a_fruit_is_kept_only_where_it_grows_to_one():
+    """With growth in depth the smallest area is the fruit's: a blush below min_area_px on a fruit is found,
+    the same blush on a wall is not."""
+    rgb, depth, silhouette, cy, cx = breaker_on_wall()
     rgb[cy - 6 : cy + 6, cx - 6 : cx + 6] = (200, 40, 30)  # 144 px of blush on a fruit of about 1800
     rgb[100:112, 100:112] = (200, 40, 30)  # and as much red on the wall
-    options = {"ranges": [{"hue_deg": [330, 60], "saturation": [0.4, 1.0], "value": [0.15, 1.0]}],
-               "min_area_px": 400, "grow_in_depth": True}
+    options = {"ranges": RED_RANGE, "min_area_px": 400, "grow_in_depth": True}
     frame = make_frame(color=rgb, depth_mm=noisy(depth, 1.5), intrinsics=INTR)
     found = registry.load("detectors", "color", options).detect(frame)
     assert len(found) == 1
@@ -146,16 +154,10 @@ def test_a_blush_smaller_than_a_fruit_is_kept_only_where_it_grows_to_one():
 
 
 def test_two_blush_patches_on_one_fruit_are_one_detection():
-    depth, silhouette = sphere_on_wall_mm(INTR, CENTRE, RADIUS, 1100.0)
-    rgb = np.zeros((INTR.height, INTR.width, 3), np.uint8)
-    rgb[:] = (60, 110, 50)
-    rgb[silhouette] = (150, 170, 60)
-    ys, xs = np.nonzero(silhouette)
-    cy, cx = int(ys.mean()), int(xs.mean())
+    rgb, depth, silhouette, cy, cx = breaker_on_wall()
     rgb[cy - 12 : cy - 2, cx - 12 : cx + 12] = (200, 40, 30)  # two blushes with skin between them
     rgb[cy + 4 : cy + 14, cx - 12 : cx + 12] = (200, 40, 30)
-    options = {"ranges": [{"hue_deg": [330, 60], "saturation": [0.4, 1.0], "value": [0.15, 1.0]}],
-               "min_area_px": 150, "open_px": 0, "close_px": 0, "grow_in_depth": True}
+    options = {"ranges": RED_RANGE, "min_area_px": 150, "open_px": 0, "close_px": 0, "grow_in_depth": True}
     frame = make_frame(color=rgb, depth_mm=noisy(depth, 1.5), intrinsics=INTR)
     assert len(registry.load("detectors", "color", {**options, "grow_in_depth": False}).detect(frame)) == 2
     found = registry.load("detectors", "color", options).detect(frame)
