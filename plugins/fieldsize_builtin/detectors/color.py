@@ -610,7 +610,8 @@ class ColorDetector:
             False,
             description="Grow each blob over the depth surface it lies on, to the fruit's rim, where the colour "
             "covers part of the fruit only (a breaker's blush, a face in shadow): kept where the growth stops by "
-            "itself within grow_max_mm, is convex and larger than the blob; needs depth aligned to colour.",
+            "itself within grow_max_mm, is convex, fits a sphere and is larger than the blob; blobs down to a "
+            "quarter of min_area_px are kept where they grow to a fruit. Needs depth aligned to colour.",
         )
         grow_max_mm: float = Field(
             120.0,
