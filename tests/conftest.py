@@ -31,16 +31,32 @@ def shared_data() -> Path:
     return SHARED_DATA
 
 
+def _generated(tmp_path_factory: pytest.TempPathFactory, scenario: str, name: str, **options) -> Path:
+    """A synthetic recording made once for the test session (the synth writes into HOME's cache)."""
+    from fieldsize.synth import generate
+
+    folder = tmp_path_factory.mktemp(name)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(folder))
+        return generate(scenario, folder / f"{name}.db3", **options).recording
+
+
 @pytest.fixture(scope="session")
 def lab_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small synthetic `lab` recording (7 fruit, 6 frames) with its truth CSV beside it."""
-    from fieldsize.synth import generate
+    return _generated(tmp_path_factory, "lab", "lab", frames=6, seed=3)
 
-    folder = tmp_path_factory.mktemp("lab")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("HOME", str(folder))
-        result = generate("lab", folder / "lab.db3", frames=6, seed=3)
-    return result.recording
+
+@pytest.fixture(scope="session")
+def row_60(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 60-frame synthetic 640x480 row (seed 2), shared by the tests that survey and rebuild one."""
+    return _generated(tmp_path_factory, "row", "row_60", frames=60, seed=2)
+
+
+@pytest.fixture(scope="session")
+def small_row_120(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A synthetic row long enough (120 small 160x120 frames) to be signalled mid-run."""
+    return _generated(tmp_path_factory, "row", "small_row_120", frames=120, seed=0, width=160, height=120)
 
 
 # ---------------------------------------------------------------- factories for synthetic frames

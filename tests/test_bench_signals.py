@@ -12,13 +12,8 @@ from fieldsize.bench.signals import SIGNALS, Reference, last_frame, markdown, pl
 
 
 @pytest.fixture(scope="module")
-def short_row(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from fieldsize.synth import generate
-
-    folder = tmp_path_factory.mktemp("signals_row")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("HOME", str(folder))
-        return generate("row", folder / "row.db3", frames=120, seed=0, width=160, height=120).recording
+def short_row(small_row_120: Path) -> Path:
+    return small_row_120
 
 
 def test_the_plan_sends_each_signal_in_turn_at_seeded_frames_of_the_survey():

@@ -22,17 +22,15 @@ runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
-def complete_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def complete_run(tmp_path_factory: pytest.TempPathFactory, row_60: Path) -> Path:
     from fieldsize.survey import survey
-    from fieldsize.synth import generate
 
     folder = tmp_path_factory.mktemp("fuse")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("HOME", str(folder))
-        rec = generate("row", folder / "row.db3", frames=60, seed=2)
         # Occluded sightings weigh nothing here, so that the share of their outline seen cannot matter: the
         # rebuilt table must equal the survey's to the CSV's rounding (test_fuse_outline_visible: weighed).
-        survey(str(rec.recording), "tomato-d435", folder / "run", rerun=False, overrides=["fusion.occluded_weight=0"])
+        survey(str(row_60), "tomato-d435", folder / "run", rerun=False, overrides=["fusion.occluded_weight=0"])
     return folder / "run"
 
 

@@ -20,15 +20,13 @@ runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
-def occluded_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def occluded_run(tmp_path_factory: pytest.TempPathFactory, row_60: Path) -> Path:
     from fieldsize.survey import survey
-    from fieldsize.synth import generate
 
     folder = tmp_path_factory.mktemp("fuse_outline")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("HOME", str(folder))
-        rec = generate("row", folder / "row.db3", frames=60, seed=2)
-        survey(str(rec.recording), "tomato-d435", folder / "run", rerun=False, overrides=["fusion.occluded_weight=0.3"])
+        survey(str(row_60), "tomato-d435", folder / "run", rerun=False, overrides=["fusion.occluded_weight=0.3"])
     return folder / "run"
 
 

@@ -193,14 +193,8 @@ def test_without_a_recording_a_failing_manifest_takes_the_frame_back_from_every_
 
 
 @pytest.fixture(scope="module")
-def long_row(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A synthetic row long enough (120 small frames) to be signalled mid-run."""
-    from fieldsize.synth import generate
-
-    folder = tmp_path_factory.mktemp("long_row")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("HOME", str(folder))
-        return generate("row", folder / "row.db3", frames=120, seed=0, width=160, height=120).recording
+def long_row(small_row_120: Path) -> Path:
+    return small_row_120
 
 
 def _frames_in_csv(csv: Path) -> set[int]:
