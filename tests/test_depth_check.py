@@ -131,6 +131,23 @@ def test_without_depth_the_check_says_it_could_not_tell():
     assert verdicts(make_frame(depth_mm=depth), detections(box_of(centre, 35.0))) == ["depth_unchecked"]
 
 
+def test_a_plate_with_depth_only_where_fruit_in_front_fattened_is_unchecked_a_fruit_with_holes_is_judged():
+    """A textureless painted plate gives the stereo matcher nothing inside: its only depth is the edge of
+    the fruit hanging in front of it, smeared a few pixels past their outline. That little depth is not the
+    plate's surface, and no verdict is drawn from it; a fruit missing a third of its depth still gets one."""
+    plate_box = (260.0, 200.0, 380.0, 260.0)  # 120 x 60 px, about 120 x 60 mm at 615 mm
+    depth = np.full((K.height, K.width), 1100.0)
+    depth[200:260, 260:380] = 0.0
+    fruit, hit = sphere_depth_mm(K, np.array([0.0, -70.0, 560.0]), 30.0)
+    depth[hit] = fruit[hit]
+    depth[200:214, 290:350] = 560.0  # the fruit's depth fattened onto the plate's top rows (about 12 %)
+    assert verdicts(make_frame(depth_mm=depth), detections(plate_box)) == ["depth_unchecked"]
+    centre = np.array([0.0, 0.0, 600.0])
+    holed, _ = sphere_on_wall_mm(K, centre, 35.0, 700.0)
+    holed[np.random.default_rng(1).random(holed.shape) < 0.35] = 0.0
+    assert verdicts(make_frame(depth_mm=holed), detections(box_of(centre, 35.0))) == ["fruit"]
+
+
 def test_a_fruit_against_the_sky_is_unchecked_not_flat():
     # No depth beyond the fruit but the stereo rim: the fruit's own depth smeared 3 px past its outline.
     centre = np.array([0.0, 0.0, 600.0])

@@ -85,6 +85,10 @@ class SceneFacts:
         return f"{self.width}x{self.height}"
 
 
+def _seed_range(facts: list[SceneFacts]) -> str:
+    return f"{facts[0].seed}-{facts[-1].seed}" if facts else "none"
+
+
 def scene_facts(recording: Path, seed: int) -> SceneFacts:
     doc = json.loads(recording.with_suffix(".scene.json").read_text(encoding="utf-8"))
     info = doc.get("scene", {})
@@ -141,10 +145,10 @@ class RandomAccuracy:
 
 def run_random_accuracy(n: int, frames: int = ACCURACY_FRAMES, methods: list[tuple[str, str]] | None = None,
                         profile_name: str = "tomato-d435",
-                        progress: Callable[[str], None] | None = None) -> RandomAccuracy:
+                        progress: Callable[[str], None] | None = None, first_seed: int = 0) -> RandomAccuracy:
     detector, samplers, sizers, pairs, skipped = load_methods(methods, profile_name)
     out = RandomAccuracy(frames=frames, skipped=skipped)
-    for seed in range(n):
+    for seed in range(first_seed, first_seed + n):
         if progress is not None:
             progress(f"random seed {seed}")
         t0 = time.perf_counter()
@@ -206,7 +210,7 @@ def accuracy_markdown(random: RandomAccuracy, fixed: list[ScenarioResult], comma
         f"Command: `{command}`",
         "",
         f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, {time.strftime('%Y-%m-%d')}. "
-        f"{len(scenes)} scenes of `fieldsize synth random` (seeds 0-{len(scenes) - 1}, {random.frames} frames each, "
+        f"{len(scenes)} scenes of `fieldsize synth random` (seeds {_seed_range([f for f, _, _ in random.scenes])}, {random.frames} frames each, "
         "static camera; see docs/synth.md), every sampler x sizer on the detections of profile "
         f"`{profile_name}`'s detector. Each figure is computed per scene, then given as mean ± standard "
         "deviation (min to max) over the scenes. Errors are estimate - truth in mm over located fruit (truth "
@@ -305,11 +309,11 @@ def fused_strays(row: Any, distractors: list[list[float]], detections: list[dict
 
 
 def run_random_counting(n: int, frames: int = COUNTING_FRAMES, profile_name: str = "tomato-d435",
-                        progress: Callable[[str], None] | None = None) -> list[RandomCount]:
+                        progress: Callable[[str], None] | None = None, first_seed: int = 0) -> list[RandomCount]:
     from fieldsize.bench.counting import count_recording
 
     out = []
-    for seed in range(n):
+    for seed in range(first_seed, first_seed + n):
         if progress is not None:
             progress(f"random seed {seed}")
         rec = synth_recording(SCENARIO, seed, frames)
@@ -328,7 +332,7 @@ def counting_markdown(scenes: list[RandomCount], fixed: list[Any], frames: int, 
     lines = [
         "# Counting fruit on randomised scenes", "", f"Command: `{command}`", "",
         f"Machine: {platform.machine()}, {os.cpu_count()} CPU cores, {time.strftime('%Y-%m-%d')}. {len(scenes)} "
-        f"scenes of `fieldsize synth random` (seeds 0-{len(scenes) - 1}, {frames} frames each, static camera; see "
+        f"scenes of `fieldsize synth random` (seeds {_seed_range([s.facts for s in scenes])}, {frames} frames each, static camera; see "
         f"docs/synth.md) surveyed with profile `{profile_name}` (its depth check on), fruits.csv against the truth "
         f"as in counting.md: detectable = a truth fruit at least {COUNT_VISIBLE:.0%} visible, showing at "
         f"least the detector's smallest blob of a surface colour it accepts (skin or blush, whatever the light), "

@@ -66,9 +66,11 @@ def accuracy(
     ] = None,
     profile: Annotated[str, typer.Option("--profile", "-p", help="Profile whose detector all methods share.")] = DEFAULT_PROFILE,
     random: Annotated[int, typer.Option(
-        "--random", min=0, help="Also score N randomised scenes (synth `random`, seeds 0..N-1) and report each "
+        "--random", min=0, help="Also score N randomised scenes (synth `random`, seeds 0..N-1 from --random-start) and report each "
         "figure's mean, sd and range over them; the fixed scenes then run only if --scenario names them.")] = 0,
     random_frames: Annotated[int, typer.Option("--random-frames", min=1, help="Frames per randomised scene.")] = 3,
+    random_start: Annotated[int, typer.Option(
+        "--random-start", min=0, help="First seed of the randomised scenes (scenes never tuned on: e.g. 100).")] = 0,
     write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
 ) -> None:
     """RMSE and bias of X, Y, Z, height and width per method, location rate and ms per fruit."""
@@ -101,7 +103,7 @@ def accuracy(
         return
     from fieldsize.bench.random_scenes import accuracy_markdown, run_random_accuracy
 
-    randomised = run_random_accuracy(random, random_frames, pairs, profile, progress=progress)
+    randomised = run_random_accuracy(random, random_frames, pairs, profile, progress=progress, first_seed=random_start)
     report = accuracy_markdown(randomised, results, _command_line(), profile)
     if results:
         report += "\n" + markdown(results, skipped, _command_line(), profile).replace(
@@ -116,9 +118,11 @@ def counting(
     frames: Annotated[int, typer.Option("--frames", "-n", min=10, help="Frames per row recording.")] = 300,
     profile: Annotated[str, typer.Option("--profile", "-p", help="Profile with a tracker.")] = DEFAULT_PROFILE,
     random: Annotated[int, typer.Option(
-        "--random", min=0, help="Also count N randomised scenes (synth `random`, seeds 0..N-1) and report each "
+        "--random", min=0, help="Also count N randomised scenes (synth `random`, seeds 0..N-1 from --random-start) and report each "
         "figure's mean, sd and range over them; the row seeds then run only if --seed names them.")] = 0,
     random_frames: Annotated[int, typer.Option("--random-frames", min=3, help="Frames per randomised scene.")] = 10,
+    random_start: Annotated[int, typer.Option(
+        "--random-start", min=0, help="First seed of the randomised scenes (scenes never tuned on: e.g. 100).")] = 0,
     write: Annotated[Path | None, typer.Option("--write", help="Also write the Markdown report here.")] = None,
 ) -> None:
     """Fruit counted in fruits.csv against the synthetic row's truth (found, duplicates, unmatched)."""
@@ -134,7 +138,7 @@ def counting(
     from fieldsize.bench.random_scenes import counting_markdown, run_random_counting
 
     scenes = run_random_counting(random, random_frames, profile,
-                                 progress=lambda what: err_console.print(f"counting {what} ..."))
+                                 progress=lambda what: err_console.print(f"counting {what} ..."), first_seed=random_start)
     report = counting_markdown(scenes, results, random_frames, profile, _command_line())
     if results:
         report += "\n" + markdown(results, frames, profile, _command_line()).replace(

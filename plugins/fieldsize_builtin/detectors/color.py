@@ -40,6 +40,7 @@ from fieldsize.protocols import PluginConfig
 from fieldsize.types import Detections, Flag, Frame
 from fieldsize_builtin._color_ranges import ColorRange, Degrees, Unit
 from fieldsize_builtin._common import moment_ellipse
+from fieldsize_builtin.detectors._depth_bumps import standing_out
 from fieldsize_builtin.detectors._depth_grow import Grown, grow_in_depth
 from fieldsize_builtin.detectors._depth_split import (
     D435_BASELINE_MM,
@@ -53,6 +54,8 @@ from fieldsize_builtin.detectors._highlights import fill_clipped_highlights
 log = logging.getLogger("fieldsize")
 LabChroma = Annotated[float, Field(ge=-128.0, le=127.0)]
 AreaPx = Annotated[int, Field(ge=1, le=10_000_000)]
+SizeMm = Annotated[float, Field(gt=0.0, le=1000.0)]
+COARSE_LONG_SIDE_PX = 160  # depth_proposals judge colour and the colour blobs' margins on a grid this coarse
 SEED_AREA_SHARE = 0.25  # with grow_in_depth: the least patch area, as a share of min_area_px
 _OTSU_CONTEXT_PX = 31  # how far around the candidates Otsu looks for background, in full-frame pixels
 _DISK_1 = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))  # a disk of radius 1: the 4-neighbour cross
@@ -443,6 +446,18 @@ def _ellipse_kernel(diameter_px: float) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
+def _depth_on_grid(depth: np.ndarray, mask_shape: tuple[int, int]) -> np.ndarray:
+    """Raw depth on a mask's pixel grid: the frame pixel under each mask pixel's centre, never mixed across a
+    depth step."""
+    h, w = depth.shape
+    mh, mw = mask_shape
+    if (mh, mw) == (h, w):
+        return depth
+    rows = np.minimum(((np.arange(mh) + 0.5) * (h / mh)).astype(np.intp), h - 1)
+    cols = np.minimum(((np.arange(mw) + 0.5) * (w / mw)).astype(np.intp), w - 1)
+    return depth[np.ix_(rows, cols)]
+
+
 class ColorDetector:
     """Fruit as connected regions of ripe-fruit colour."""
 
@@ -619,6 +634,24 @@ class ColorDetector:
             le=1000.0,
             description="The largest fruit across (mm): a growth that runs farther from its blob has left the fruit.",
         )
+        depth_proposals: bool = Field(
+            False,
+            description="Also offer, as weak evidence, regions that stand out in front of their surroundings in "
+            "depth as a fruit of proposal_size_mm would, whose colour is in proposal_range and that no colour blob "
+            "holds (a breaker's yellow-green side, a fruit the light greyed): kept only where the depth check finds "
+            "a fruit there. Needs depth aligned to colour.",
+        )
+        proposal_range: ColorRange = Field(
+            default_factory=lambda: ColorRange(hue_deg=(330.0, 80.0), saturation=(0.2, 1.0), value=(0.1, 1.0)),
+            description="The colours a region found by depth alone may have (default: red to yellow-green with "
+            "some colour; foliage and green fruit lie at hue 80-140, grey and white posts, pipes and sky below "
+            "saturation 0.2).",
+        )
+        proposal_size_mm: tuple[SizeMm, SizeMm] = Field(
+            (18.0, 120.0),
+            description="The smallest and largest fruit across (mm) that depth_proposals looks for: a region must "
+            "stand in front of its surroundings by a quarter of the smallest one's diameter.",
+        )
         max_detections: int | None = Field(
             None,
             ge=1,
@@ -639,6 +672,8 @@ class ColorDetector:
             if self.weak_chroma_ratio is not None and not (self.min_chroma_ratio or 0.0) > self.weak_chroma_ratio:
                 raise ValueError(f"weak_chroma_ratio {self.weak_chroma_ratio} must be below min_chroma_ratio "
                                  f"({self.min_chroma_ratio}): it offers the candidates that fail it")
+            if self.proposal_size_mm[0] > self.proposal_size_mm[1]:
+                raise ValueError(f"proposal_size_mm {self.proposal_size_mm[0]} is above {self.proposal_size_mm[1]}")
             for name in ("lab_a", "lab_b"):
                 interval = getattr(self, name)
                 if interval is not None and interval[0] > interval[1]:
@@ -781,18 +816,50 @@ class ColorDetector:
             mask = stalk_filter(mask, self._stalk_px)
         return mask
 
+    def _depth_proposals(self, frame: Frame, rgb: np.ndarray, window: _Window | None,
+                         claimed: np.ndarray | None) -> list[_Component]:
+        """Regions standing out in depth as a fruit would, of a colour in proposal_range, that no colour blob
+        (`claimed`, the window's part of the working mask) holds (fieldsize_builtin.detectors._depth_bumps)."""
+        mask_shape = rgb.shape[:2]
+        depth = _depth_on_grid(frame.depth, mask_shape)
+        depth_mm = depth.astype(np.float32) * np.float32(frame.depth_mm_per_unit)
+        depth_fx = frame.depth_intrinsics.fx if frame.depth_intrinsics is not None else D435_FOCAL_PX
+        bumps = standing_out(depth_mm, frame.intrinsics.fx / self._scale, depth_fx, self.config.proposal_size_mm)
+        if not bumps.any():
+            return []
+        # Where a fruit found by depth alone may lie: of a colour in proposal_range, and clear of the colour blobs
+        # (and a margin: a blob's rim stands out with it). Judged on a coarse grid, where a pale fruit's average
+        # colour is its own; the outline comes from the depth.
+        mh, mw = mask_shape
+        q = max(1, math.ceil(max(mh, mw) / COARSE_LONG_SIDE_PX))
+        coarse_size = (max(1, mw // q), max(1, mh // q))
+        hsv = cv2.cvtColor(cv2.resize(rgb, coarse_size, interpolation=cv2.INTER_LINEAR), cv2.COLOR_RGB2HSV_FULL)
+        allowed = np.zeros(hsv.shape[:2], np.uint8)
+        for low, high in self.config.proposal_range.bounds():
+            allowed |= cv2.inRange(hsv, low, high)
+        if claimed is not None and window is not None:
+            held = np.zeros(mask_shape, np.uint8)
+            window.crop(held)[:] = claimed
+            held = cv2.resize(held, coarse_size, interpolation=cv2.INTER_NEAREST)
+            margin = _ellipse_kernel(self._claim_margin.shape[0] / q + 2)
+            allowed = cv2.subtract(allowed, cv2.dilate(held, margin))
+        bumps &= cv2.resize(allowed, (mw, mh), interpolation=cv2.INTER_NEAREST)
+        bumps = fill_holes(cv2.morphologyEx(bumps, cv2.MORPH_OPEN, self._weak_opening), None)
+        if not bumps.any():
+            return []
+        whole = _Window(0, 0, mw, mh, mask_shape)
+        split_depth = depth if self.config.split_depth_edges else None
+        found = self._components(bumps, whole, frame.shape, split_depth, frame.depth_mm_per_unit)
+        # Depth alone must see the whole outline step back: a region the frame's edge cuts may be a post, a
+        # trunk or the ground running on out of view.
+        h, w = frame.shape
+        return [c for c in found if c.box[0] > 0 and c.box[1] > 0 and c.box[2] < w and c.box[3] < h]
+
     def _depth(self, frame: Frame, mask_shape: tuple[int, int]) -> np.ndarray | None:
         """Raw depth on the mask's pixel grid (the centre sample of each downscaled pixel), or None."""
         if not self.config.split_depth_edges:
             return None
-        h, w = frame.shape
-        mh, mw = mask_shape
-        if (mh, mw) == (h, w):
-            depth = frame.depth
-        else:  # the frame pixel under each mask pixel's centre: raw values, never mixed across a depth step
-            rows = np.minimum(((np.arange(mh) + 0.5) * (h / mh)).astype(np.intp), h - 1)
-            cols = np.minimum(((np.arange(mw) + 0.5) * (w / mw)).astype(np.intp), w - 1)
-            depth = frame.depth[np.ix_(rows, cols)]
+        depth = _depth_on_grid(frame.depth, mask_shape)
         return depth if depth.any() else None
 
     def _split(self, roi: np.ndarray, depth_mm: np.ndarray | None, solidity: float, scale: float) -> list[np.ndarray]:
@@ -961,20 +1028,28 @@ class ColorDetector:
             weak = None if weak is None else cv2.bitwise_or(weak, strong)  # the weak mask holds the strong one
         self._set_weak_kernels()
         window = _Window.around(strong, weak, self._window_margin_px())
-        if window is None:  # no candidate pixel: nothing to clean or label
+        proposing = self.config.depth_proposals and bool(frame.depth.any())
+        if window is None and not proposing:  # no candidate pixel: nothing to clean or label
             return Detections.empty()
-        # Cleaning and labelling see only the candidates' box with a margin wider than what the morphology
-        # reaches: outside it the masks stay empty, and the results inside are those of the whole frame.
-        mask = self._clean(window.crop(strong))
-        depth = self._depth(frame, window.mask_shape)
-        depth = None if depth is None else window.crop(depth)
-        labelled = _label(mask)
-        components = self._components(mask, window, (h, w), depth, frame.depth_mm_per_unit, labelled)
+        components: list[_Component] = []
         weak_components: list[_Component] = []
-        if weak is not None and frame.depth.any():
-            pixel_area = (h / window.mask_shape[0]) * (w / window.mask_shape[1])
-            weak_only = self._weak_only(self._clean(window.crop(weak)), mask, labelled, pixel_area)
-            weak_components = self._components(weak_only, window, (h, w), depth, frame.depth_mm_per_unit)
+        claimed = None  # the window's colour blobs, strong and weak
+        if window is not None:
+            # Cleaning and labelling see only the candidates' box with a margin wider than what the morphology
+            # reaches: outside it the masks stay empty, and the results inside are those of the whole frame.
+            mask = self._clean(window.crop(strong))
+            depth = self._depth(frame, window.mask_shape)
+            depth = None if depth is None else window.crop(depth)
+            labelled = _label(mask)
+            components = self._components(mask, window, (h, w), depth, frame.depth_mm_per_unit, labelled)
+            claimed = mask
+            if weak is not None and frame.depth.any():
+                pixel_area = (h / window.mask_shape[0]) * (w / window.mask_shape[1])
+                weak_only = self._weak_only(self._clean(window.crop(weak)), mask, labelled, pixel_area)
+                weak_components = self._components(weak_only, window, (h, w), depth, frame.depth_mm_per_unit)
+                claimed = cv2.bitwise_or(mask, weak_only)
+        if proposing:
+            weak_components += self._depth_proposals(frame, rgb, window, claimed)
         cap = self.config.max_detections
         if cap is not None and len(components) + len(weak_components) > cap:
             if not self._warned_cap:

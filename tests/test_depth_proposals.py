@@ -1,0 +1,103 @@
+"""Regions that stand out in depth are offered as fruit whatever their colour (the colour detector's
+depth_proposals): a pale breaker in front of leaves is found, a tilted plane, a dent, a hole, green foliage
+and a region cut by the frame's edge are not, and what is offered still has to pass the depth check."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import make_frame, make_intrinsics, sphere_depth_mm, sphere_on_wall_mm
+from fieldsize import registry
+from fieldsize.depth_check import DepthCheck
+from fieldsize.depth_check_options import DepthCheckOptions
+from fieldsize.types import Flag
+from fieldsize_builtin.detectors._depth_bumps import standing_out
+from test_depth_grow import RED_RANGE, noisy, truth_box
+
+INTR = make_intrinsics()
+CENTRE = np.array([0.0, 0.0, 800.0])
+RADIUS = 30.0
+SIZES = (18.0, 120.0)
+BREAKER_RGB = (150, 170, 60)  # yellow-green, hue 71: outside the red-to-orange range
+LEAF_RGB = (60, 110, 50)  # hue 108
+OPTIONS = {"ranges": RED_RANGE, "depth_proposals": True}
+
+
+def bumps(depth_mm: np.ndarray) -> np.ndarray:
+    return standing_out(depth_mm.astype(np.float32), INTR.fx, INTR.fx, SIZES) > 0
+
+
+@pytest.mark.parametrize("sigma_mm", [0.0, 2.0])
+def test_a_sphere_in_front_of_a_wall_stands_out(sigma_mm):
+    depth, silhouette = sphere_on_wall_mm(INTR, CENTRE, RADIUS, 1100.0)
+    found = bumps(noisy(depth, sigma_mm))
+    assert (found & silhouette).sum() > 0.8 * silhouette.sum()
+    assert (found & ~silhouette).sum() < 0.05 * silhouette.sum()
+
+
+def test_a_tilted_plane_and_a_dent_stand_out_nowhere():
+    v, u = np.mgrid[0 : INTR.height, 0 : INTR.width].astype(np.float32)
+    plane = 700.0 + 0.8 * u + 0.3 * v  # steeply tilted: 510 mm from left to right
+    z, hit = sphere_depth_mm(INTR, np.array([0.0, 0.0, 900.0]), RADIUS)
+    dented = plane.copy()
+    dented[hit] += (z[hit] - 900.0 + RADIUS)  # a fruit-sized hollow pressed into the plane
+    assert bumps(noisy(plane, 2.0)).sum() == 0
+    assert bumps(noisy(dented, 2.0)).sum() == 0
+
+
+def test_pixels_without_depth_are_neither_fruit_nor_surroundings():
+    depth = np.full((INTR.height, INTR.width), 900.0, np.float32)
+    depth[200:260, 300:360] = 0.0  # a hole the size of a fruit: no step into it, no rim around it
+    depth[:, :40] = 0.0
+    assert bumps(depth).sum() == 0
+    sphere, silhouette = sphere_on_wall_mm(INTR, CENTRE, RADIUS, 1100.0)
+    sphere[silhouette.any(axis=0)[None, :] & ~silhouette & (np.arange(INTR.height)[:, None] < 150)] = 0.0
+    found = bumps(sphere.astype(np.float32))  # the wall above the fruit lost: the fruit still stands out
+    assert (found & silhouette).sum() > 0.8 * silhouette.sum()
+
+
+def scene(rgb_fruit=BREAKER_RGB, centre=CENTRE):
+    depth, silhouette = sphere_on_wall_mm(INTR, centre, RADIUS, 1100.0)
+    rgb = np.zeros((INTR.height, INTR.width, 3), np.uint8)
+    rgb[:] = LEAF_RGB
+    rgb[silhouette] = rgb_fruit
+    return make_frame(color=rgb, depth_mm=noisy(depth, 1.5), intrinsics=INTR), silhouette
+
+
+def test_a_pale_fruit_no_colour_range_holds_is_offered_as_weak_evidence():
+    frame, silhouette = scene()
+    found = registry.load("detectors", "color", OPTIONS).detect(frame)
+    assert len(found) == 1
+    assert found.flags[0] & int(Flag.WEAK_EVIDENCE)
+    assert np.abs(found.xyxy[0] - truth_box(silhouette)).max() <= 4
+    assert len(registry.load("detectors", "color", {**OPTIONS, "depth_proposals": False}).detect(frame)) == 0
+    check = DepthCheck(DepthCheckOptions(enabled=True, size_mm=SIZES, distance_mm=(150, 2500)))
+    assert check.confirmed(frame, found).all()
+
+
+def test_foliage_green_and_a_fruit_cut_by_the_frame_edge_are_not_offered():
+    green, _ = scene(rgb_fruit=LEAF_RGB)
+    assert len(registry.load("detectors", "color", OPTIONS).detect(green)) == 0
+    x_edge = (0 - INTR.cx) * 800.0 / INTR.fx  # the fruit's centre on the left edge of the frame
+    cut, _ = scene(centre=np.array([x_edge, 0.0, 800.0]))
+    assert len(registry.load("detectors", "color", OPTIONS).detect(cut)) == 0
+
+
+def test_a_fruit_its_colour_finds_is_not_offered_again():
+    frame, silhouette = scene(rgb_fruit=(200, 40, 30))
+    found = registry.load("detectors", "color", OPTIONS).detect(frame)
+    assert len(found) == 1 and not found.flags[0] & int(Flag.WEAK_EVIDENCE)
+
+
+def test_a_board_standing_out_is_offered_and_the_depth_check_refuses_it():
+    depth = np.full((INTR.height, INTR.width), 1100.0, np.float32)
+    depth[200:260, 290:350] = 800.0  # a flat board 78 mm square, 300 mm in front of the leaves
+    rgb = np.zeros((INTR.height, INTR.width, 3), np.uint8)
+    rgb[:] = LEAF_RGB
+    rgb[200:260, 290:350] = BREAKER_RGB
+    frame = make_frame(color=rgb, depth_mm=noisy(depth, 1.5), intrinsics=INTR)
+    found = registry.load("detectors", "color", OPTIONS).detect(frame)
+    assert len(found) == 1
+    check = DepthCheck(DepthCheckOptions(enabled=True, size_mm=SIZES, distance_mm=(150, 2500)))
+    assert not check.confirmed(frame, found).any()
