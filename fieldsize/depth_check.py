@@ -23,8 +23,8 @@ wall has the same depth inside its outline as just outside it. So a detection is
   can be too large but not too small.
 
 A detection that fails is flagged `not_fruit` with its reason; it stays in detections.csv but never
-sizes a fruit. Where there is too little depth inside it (under `MIN_FILL` of its pixels) or around it to
-judge, it is flagged
+sizes a fruit. Where there is too little depth inside it (its shape is not judged from under `MIN_FILL` of
+its pixels) or around it to judge, it is flagged
 `depth_unchecked` and is neither passed nor failed: where too little of the outline has depth beyond
 it to call the detection flat, the convexity test decides, or, where the noise leaves the shape
 undecided too, the detection is `depth_unchecked`.
@@ -44,8 +44,9 @@ SEEN_IN_PART = Flag.PARTIAL | Flag.OCCLUDED | Flag.EDGE_CUT
 FRONT_PERCENTILE = 25  # of the interior's depth: the fruit's front half, robust to background in the box
 RADIUS_SHARE = 0.25  # the step must exceed this share of the fruit's radius (a sphere steps back ~ r)
 MIN_PIXELS = 12  # fewer valid depth pixels inside: not enough to judge
-# Nor is depth on less than this share of the region: what little there is may be an occluder's edge, fattened
-# past its outline by the stereo matcher, rather than the region's own surface (a textureless painted plate).
+# Nor is its shape judged from depth on less than this share of the region: what little there is may be an
+# occluder's edge, fattened past its outline by the stereo matcher, rather than the region's own surface (a
+# textureless painted plate). Its distance and size are still judged.
 MIN_FILL = 0.3
 SECTORS = 16  # angular sectors of the outline, each judged on its own
 MIN_SECTORS = 4  # fewer sectors with depth on both sides of the outline: not enough to judge
@@ -98,7 +99,7 @@ class DepthCheck:
         region, window = _region(frame.shape, detections, i)
         depth = frame.depth_mm(window)
         inside = depth[region.astype(bool) & (depth > 0)]
-        if inside.size < max(MIN_PIXELS, MIN_FILL * np.count_nonzero(region)):
+        if inside.size < MIN_PIXELS:
             return Flag.DEPTH_UNCHECKED
         k = int(inside.size * FRONT_PERCENTILE / 100)
         front = float(np.partition(inside, k)[k])
@@ -110,6 +111,8 @@ class DepthCheck:
         in_part = (int(measurements.flags[i]) | int(detections.flags[i])) & int(SEEN_IN_PART)
         if o.size_mm is not None and np.isfinite(size) and (size > o.size_mm[1] or (size < o.size_mm[0] and not in_part)):
             return Flag.NOT_FRUIT | Flag.IMPLAUSIBLE_SIZE
+        if inside.size < MIN_FILL * np.count_nonzero(region):  # too little of its own surface to judge its shape
+            return Flag.DEPTH_UNCHECKED
         inside_px = cv2.distanceTransform(region, cv2.DIST_L2, 3)  # for the outline's bands and the fit
         steps = _outline_steps(region, depth, inside_px)
         if steps.size < MIN_SECTORS:

@@ -43,9 +43,23 @@ def unverifiable(track: Track) -> bool:
     is `depth_unchecked`, and none had the depth to be located and sized as a whole fruit (no depth, or
     a shape the sampler rejected, a part cut by the image edge...). It is a colour blob and nothing more
     (one in the stereo shadow of a nearer fruit, a patch of a plate seen through leaves); counting it would
-    be a guess, so it is counted apart. A fruit against the sky, unchecked but sized, is kept."""
+    be a guess, so it is counted apart. A fruit against the sky, unchecked but sized, is kept. Counted apart
+    too: a track of weak evidence only (flagged weak_evidence: a pale colour, or found by depth alone) that
+    was never sized in a fruit's shape."""
     unchecked = int(Flag.DEPTH_UNCHECKED)
-    return all(s.flags & unchecked and not _measured(s) for s in track.sightings)
+    if all(s.flags & unchecked and not _measured(s) for s in track.sightings):
+        return True
+    # Weak evidence (a pale colour, or depth alone) is a fruit only where the depth shows one: a track whose
+    # every sighting the sampler rejected as no fruit's shape, or could not size at all (a piece of a leaf
+    # standing out), was never shown to be one.
+    weak = int(Flag.WEAK_EVIDENCE)
+    return all(s.flags & weak and not _fruit_shaped(s) for s in track.sightings)
+
+
+def _fruit_shaped(s: Sighting) -> bool:
+    """Sized, in a shape the sampler took for a fruit's (perhaps in part)."""
+    return not s.flags & int(Flag.SHAPE_REJECTED | Flag.NOT_FRUIT) and math.isfinite(s.height_mm) and math.isfinite(
+        s.width_mm)
 
 
 def _measured(s: Sighting) -> bool:

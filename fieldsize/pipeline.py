@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fieldsize.errors import SinkError
+from fieldsize.opencv_threads import opencv_on_callers_thread
 from fieldsize.ordered_pool import OrderedPool
 from fieldsize.types import Flag, Frame, FrameResult
 
@@ -269,38 +270,41 @@ def run(
         if on_frame is not None:
             on_frame(result, stats)
 
-    pool: OrderedPool[Frame, FrameResult] | None = None
-    if workers > 1 and make_measuring is not None:
-        factory = make_measuring
-        pool = OrderedPool(lambda: measured_by(factory()), workers, workers + 1)
-        pool.feed(arriving())
-    incoming = arriving() if pool is None else None
-    measure = measured_by(measuring)
-    try:
-        while True:
-            try:
-                with interruptible():
+    parallel = workers > 1 and make_measuring is not None
+    # Workers side by side already fill the cores: OpenCV's own pool would only queue behind them.
+    with opencv_on_callers_thread(parallel):
+        pool: OrderedPool[Frame, FrameResult] | None = None
+        if parallel:
+            factory = make_measuring
+            pool = OrderedPool(lambda: measured_by(factory()), workers, workers + 1)
+            pool.feed(arriving())
+        incoming = arriving() if pool is None else None
+        measure = measured_by(measuring)
+        try:
+            while True:
+                try:
+                    with interruptible():
+                        if pool is not None:
+                            more = pool.wait()  # the workers measure while this thread waits; nothing is taken yet
+                        else:
+                            frame = next(incoming)  # type: ignore[arg-type]
+                except StopIteration:
+                    break
+                except BaseException:
+                    # A signal while waiting for the workers: the frames they were measuring are finished and kept.
                     if pool is not None:
-                        more = pool.wait()  # the workers measure while this thread waits; nothing is taken yet
-                    else:
-                        frame = next(incoming)  # type: ignore[arg-type]
-            except StopIteration:
-                break
-            except BaseException:
-                # A signal while waiting for the workers: the frames they were measuring are finished and kept.
-                if pool is not None:
-                    for result in pool.close():
-                        commit(result)
-                raise
-            finally:
-                stats.wall_s = time.perf_counter() - start
-            if pool is None:
-                commit(measure(frame))  # measured here, outside the interruptible wait: a frame always finishes
-            elif not more:
-                break
-            else:
-                commit(pool.take())  # a frame that failed raises here and ends the run at the frame before it
-    finally:
-        if pool is not None:
-            pool.close()
+                        for result in pool.close():
+                            commit(result)
+                    raise
+                finally:
+                    stats.wall_s = time.perf_counter() - start
+                if pool is None:
+                    commit(measure(frame))  # measured here, outside the interruptible wait: a frame always finishes
+                elif not more:
+                    break
+                else:
+                    commit(pool.take())  # a frame that failed raises here and ends the run at the frame before it
+        finally:
+            if pool is not None:
+                pool.close()
     return stats

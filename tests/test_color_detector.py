@@ -339,7 +339,10 @@ def test_a_pale_fruit_is_offered_as_weak_evidence_and_kept_only_where_depth_show
     frame = make_frame(color, depth_mm=spheres_depth([fruit]))
     from fieldsize.types import Flag
 
-    assert len(profile_detector(weak_chroma_ratio=None).detect(frame)) == 0  # the chroma rule drops both
+    # the chroma rule drops both; depth alone (depth_proposals) finds the fruit, which stands out, not the patch
+    assert len(profile_detector(weak_chroma_ratio=None, depth_proposals=False).detect(frame)) == 0
+    by_depth = profile_detector(weak_chroma_ratio=None).detect(frame)
+    assert len(by_depth) == 1 and found(by_depth, fruit[:2]) and by_depth.flags[0] & int(Flag.WEAK_EVIDENCE)
     det = profile_detector().detect(frame)  # the profile offers both as weak evidence
     assert len(det) == 2 and np.all(det.flags & int(Flag.WEAK_EVIDENCE))
     kept = det[weak_profile_check().confirmed(frame, det)]

@@ -236,6 +236,13 @@ def test_a_track_of_rejected_sightings_is_not_a_fruit_a_fruit_rejected_now_and_t
     assert unverifiable(Track(5, [sighting(k, unchecked | int(Flag.SHAPE_REJECTED)) for k in range(5)]))
     assert not unverifiable(Track(2, [sighting(k, unchecked) for k in range(5)]))
     assert not unverifiable(Track(6, [sighting(k, shadowed if k else 0) for k in range(5)]))
+    # weak evidence the depth check passed but the sampler never took for a fruit's shape (a piece of a leaf
+    # standing out) or never sized: counted apart; sized in a fruit's shape once, if only in part: kept
+    weak = int(Flag.WEAK_EVIDENCE)
+    leaf_piece = weak | int(Flag.SHAPE_REJECTED | Flag.PARTIAL)
+    assert unverifiable(Track(7, [sighting(k, leaf_piece) for k in range(6)]))
+    assert unverifiable(Track(8, [sighting(k, weak, height=math.nan) for k in range(6)]))
+    assert not unverifiable(Track(9, [sighting(k, leaf_piece if k else weak | int(Flag.PARTIAL)) for k in range(6)]))
     # a fruit's views that the depth check rejected saw a patch of it: they vote with the partial views
     views = [sighting(k, rejected if k % 2 else 0, height=40.0 if k % 2 else 60.0) for k in range(12)]
     fruit = fuse(Track(3, views), FusionOptions())

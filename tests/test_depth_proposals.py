@@ -19,7 +19,7 @@ INTR = make_intrinsics()
 CENTRE = np.array([0.0, 0.0, 800.0])
 RADIUS = 30.0
 SIZES = (18.0, 120.0)
-BREAKER_RGB = (150, 170, 60)  # yellow-green, hue 71: outside the red-to-orange range
+BREAKER_RGB = (180, 150, 120)  # a breaker the light greyed: hue 30, saturation 0.33, below the colour range's 0.4
 LEAF_RGB = (60, 110, 50)  # hue 108
 OPTIONS = {"ranges": RED_RANGE, "depth_proposals": True}
 
@@ -77,8 +77,9 @@ def test_a_pale_fruit_no_colour_range_holds_is_offered_as_weak_evidence():
 
 
 def test_foliage_green_and_a_fruit_cut_by_the_frame_edge_are_not_offered():
-    green, _ = scene(rgb_fruit=LEAF_RGB)
-    assert len(registry.load("detectors", "color", OPTIONS).detect(green)) == 0
+    for foliage in (LEAF_RGB, (150, 170, 60)):  # a leaf, and a yellowing one (hue 71)
+        leaf, _ = scene(rgb_fruit=foliage)
+        assert len(registry.load("detectors", "color", OPTIONS).detect(leaf)) == 0
     x_edge = (0 - INTR.cx) * 800.0 / INTR.fx  # the fruit's centre on the left edge of the frame
     cut, _ = scene(centre=np.array([x_edge, 0.0, 800.0]))
     assert len(registry.load("detectors", "color", OPTIONS).detect(cut)) == 0
@@ -101,3 +102,14 @@ def test_a_board_standing_out_is_offered_and_the_depth_check_refuses_it():
     assert len(found) == 1
     check = DepthCheck(DepthCheckOptions(enabled=True, size_mm=SIZES, distance_mm=(150, 2500)))
     assert not check.confirmed(frame, found).any()
+
+
+def test_the_rest_of_a_fruit_whose_blush_the_colour_found_is_not_offered_again():
+    frame, silhouette = scene()
+    rgb = frame.color.copy()
+    ys, xs = np.nonzero(silhouette)
+    blush = silhouette & (np.arange(INTR.width)[None, :] < xs.min() + (xs.max() - xs.min()) // 3)
+    rgb[blush] = (200, 40, 30)  # a red blush on the fruit's left third
+    frame = make_frame(color=rgb, depth_mm=frame.depth.astype(np.float32), intrinsics=INTR)
+    found = registry.load("detectors", "color", {**OPTIONS, "min_area_px": 100}).detect(frame)
+    assert len(found) == 1 and not found.flags[0] & int(Flag.WEAK_EVIDENCE)

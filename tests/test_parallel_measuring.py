@@ -141,3 +141,30 @@ def test_an_error_while_committing_stops_there_and_commits_nothing_more():
     with pytest.raises(KeyboardInterrupt):
         run(frames(40), Chain(), [sink], workers=2, make_measuring=Chain, on_frame=stop_after_three)
     assert sink.frames == [0, 1, 2]
+
+
+class ThreadCountingChain(Chain):
+    """Records how many threads OpenCV would split a call over while it measures."""
+
+    seen: list[int] = []
+
+    def measure(self, frame, timings):
+        import cv2
+
+        ThreadCountingChain.seen.append(cv2.getNumThreads())
+        return super().measure(frame, timings)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_opencv_runs_on_the_callers_thread_while_workers_measure_side_by_side(workers):
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(3)
+    try:
+        ThreadCountingChain.seen = []
+        run(frames(10), ThreadCountingChain(), [ListSink()], workers=workers, make_measuring=ThreadCountingChain)
+        assert set(ThreadCountingChain.seen) == ({1} if workers > 1 else {3})
+        assert cv2.getNumThreads() == 3  # its pool back after the survey
+    finally:
+        cv2.setNumThreads(before)

@@ -1,11 +1,11 @@
 """Regions that stand out in depth: where a fruit may hang whatever its colour.
 
-A fruit is a body in front of what lies around it. Grey-level closing of the depth image with a disc wider
+A fruit is a body in front of what lies around it. Grey-level closing of the depth image with a square wider
 than the largest fruit fills every such body's footprint with the depth of what surrounds it, so the
 closing less the depth is how far each pixel stands in front of its surroundings (a black top-hat). A sphere
 of radius r stands about r in front of its rim's surroundings; a plane, however tilted, and a fruit-sized dent
-stand out by nothing. Pixels standing out by more than a quarter of the smallest fruit's radius, and by more
-than the depth noise allows, are the candidates.
+stand out by nothing. Pixels standing out by more than half the smallest fruit's radius, and by more than
+the depth noise allows, are the candidates.
 
 They are only candidates: leaves in front of the ground stand out too. What is offered from here is judged by
 the depth check like any weak evidence (convex, in front along its outline, of a plausible size).

@@ -18,6 +18,10 @@ size; boxes and masks are mapped back to the full frame, and every pixel option 
 pixels. Masks are full-frame (Detections.mask), but allocated with np.zeros: only the rows of each box are
 ever committed to memory. `max_detections` keeps the largest blobs when there are more.
 
+With depth, regions that stand out in front of their surroundings as a fruit would, of a colour that no
+range holds but foliage is not (`depth_proposals`: a breaker's yellow-green side, a fruit the light greyed),
+are offered too, flagged weak_evidence: the depth check decides whether they are fruit.
+
 Seed 002's shape steps are options, off by default: the 1-D stalk filter (`stalk_filter`) before the
 components, and the four moment-ellipse tests after them. Fruit that fail the tests are kept and
 flagged shape_rejected; a sizer can refit the same ellipse from the detection's mask.
@@ -446,6 +450,24 @@ def _ellipse_kernel(diameter_px: float) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
+def _blobs_bodies(bumps: np.ndarray, blobs: np.ndarray) -> np.ndarray:
+    """uint8 mask of the connected regions of `bumps` that each hold most of a colour blob of `blobs`: such a
+    body is the blob's fruit, found already, and what stands out beyond the blob (its shaded side, the rest
+    of a breaker whose blush the colour found) would be that fruit found twice."""
+    n, regions = cv2.connectedComponents(bumps, connectivity=8, ltype=cv2.CV_32S)
+    if n <= 1:
+        return np.zeros(bumps.shape, np.uint8)
+    m, labels = cv2.connectedComponents(blobs, connectivity=8, ltype=cv2.CV_32S)
+    held = labels > 0
+    pairs = np.bincount(labels[held] * n + regions[held], minlength=m * n).reshape(m, n)
+    pairs[:, 0] = 0  # blob pixels outside every region
+    area = np.bincount(labels[held], minlength=m)
+    owned = np.zeros(n, bool)
+    owned[pairs.argmax(axis=1)[(pairs.max(axis=1) * 2 >= area) & (area > 0)]] = True
+    owned[0] = False
+    return owned[regions].view(np.uint8) * np.uint8(255)
+
+
 def _depth_on_grid(depth: np.ndarray, mask_shape: tuple[int, int]) -> np.ndarray:
     """Raw depth on a mask's pixel grid: the frame pixel under each mask pixel's centre, never mixed across a
     depth step."""
@@ -642,10 +664,10 @@ class ColorDetector:
             "a fruit there. Needs depth aligned to colour.",
         )
         proposal_range: ColorRange = Field(
-            default_factory=lambda: ColorRange(hue_deg=(330.0, 80.0), saturation=(0.2, 1.0), value=(0.1, 1.0)),
-            description="The colours a region found by depth alone may have (default: red to yellow-green with "
-            "some colour; foliage and green fruit lie at hue 80-140, grey and white posts, pipes and sky below "
-            "saturation 0.2).",
+            default_factory=lambda: ColorRange(hue_deg=(330.0, 70.0), saturation=(0.2, 1.0), value=(0.1, 1.0)),
+            description="The colours a region found by depth alone may have (default: red to yellow with some "
+            "colour; foliage, yellowing leaves and green fruit lie at hue 75-140, grey and white posts, pipes and "
+            "sky below saturation 0.2).",
         )
         proposal_size_mm: tuple[SizeMm, SizeMm] = Field(
             (18.0, 120.0),
@@ -837,14 +859,16 @@ class ColorDetector:
         allowed = np.zeros(hsv.shape[:2], np.uint8)
         for low, high in self.config.proposal_range.bounds():
             allowed |= cv2.inRange(hsv, low, high)
+        bumps &= cv2.resize(allowed, (mw, mh), interpolation=cv2.INTER_NEAREST)
         if claimed is not None and window is not None:
             held = np.zeros(mask_shape, np.uint8)
             window.crop(held)[:] = claimed
-            held = cv2.resize(held, coarse_size, interpolation=cv2.INTER_NEAREST)
+            coarse_held = cv2.resize(held, coarse_size, interpolation=cv2.INTER_NEAREST)
+            bodies = _blobs_bodies(cv2.resize(bumps, coarse_size, interpolation=cv2.INTER_NEAREST), coarse_held)
             margin = _ellipse_kernel(self._claim_margin.shape[0] / q + 2)
-            allowed = cv2.subtract(allowed, cv2.dilate(held, margin))
-        bumps &= cv2.resize(allowed, (mw, mh), interpolation=cv2.INTER_NEAREST)
-        bumps = fill_holes(cv2.morphologyEx(bumps, cv2.MORPH_OPEN, self._weak_opening), None)
+            clear = cv2.bitwise_not(cv2.dilate(coarse_held, margin) | bodies)
+            bumps &= cv2.resize(clear, (mw, mh), interpolation=cv2.INTER_NEAREST)
+        bumps = cv2.morphologyEx(bumps, cv2.MORPH_OPEN, self._weak_opening)  # holes: filled per component
         if not bumps.any():
             return []
         whole = _Window(0, 0, mw, mh, mask_shape)

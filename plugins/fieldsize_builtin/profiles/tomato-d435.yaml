@@ -27,6 +27,10 @@ detector:
     split_touching: true    # touching fruit become one detection each
     split_depth_edges: true # a fruit hiding part of another: cut the blob at the depth step
     max_detections: 100     # the largest 100 blobs: bounds the full-frame masks (12 MB each at 12 MP)
+    # A fruit the light greyed or paled (a breaker in the flash, a white-balanced shade) still stands out in
+    # front of its surroundings: such regions of red to yellow (hue 330-70, not foliage) are offered as weak
+    # evidence, counted only where the depth check finds a fruit (docs/methods.md, "Depth proposals").
+    depth_proposals: true
 sampler:
   name: spheroid-cap
   options:
