@@ -113,3 +113,48 @@ def test_the_rest_of_a_fruit_whose_blush_the_colour_found_is_not_offered_again()
     frame = make_frame(color=rgb, depth_mm=frame.depth.astype(np.float32), intrinsics=INTR)
     found = registry.load("detectors", "color", {**OPTIONS, "min_area_px": 100}).detect(frame)
     assert len(found) == 1 and not found.flags[0] & int(Flag.WEAK_EVIDENCE)
+
+
+def two_touching(left_rgb, right_rgb):
+    """A fruit of `left_rgb` and one of `right_rgb` side by side, touching, in front of leaves: their regions
+    standing out in depth meet."""
+    depth = np.full((INTR.height, INTR.width), 1100.0, np.float32)
+    rgb = np.zeros((INTR.height, INTR.width, 3), np.uint8)
+    rgb[:] = LEAF_RGB
+    silhouettes = []
+    for dx, colour in ((-RADIUS, left_rgb), (RADIUS, right_rgb)):
+        z, hit = sphere_depth_mm(INTR, CENTRE + np.array([dx, 0.0, 0.0]), RADIUS)
+        nearer = hit & (z < depth)
+        depth[nearer] = z[nearer]
+        rgb[nearer] = colour
+        silhouettes.append(nearer)
+    return make_frame(color=rgb, depth_mm=noisy(depth, 1.5), intrinsics=INTR), silhouettes
+
+
+def test_a_pale_fruit_touching_one_its_colour_finds_is_still_offered():
+    # The two fruit stand out as one region, which holds the red fruit's colour blob: judged as one region,
+    # the pale fruit would pass for the red one's shaded side and be lost.
+    frame, (red, pale) = two_touching((200, 40, 30), BREAKER_RGB)
+    options = {**OPTIONS, "split_touching": True, "split_depth_edges": True}
+    found = registry.load("detectors", "color", options).detect(frame)
+    assert len(found) == 2
+    weak = (found.flags & int(Flag.WEAK_EVIDENCE)) > 0
+    assert weak.sum() == 1
+    assert np.abs(found.xyxy[~weak][0] - truth_box(red)).max() <= 4
+    assert np.abs(found.xyxy[weak][0] - truth_box(pale)).max() <= 6
+
+
+def test_a_weak_colour_blob_on_a_pale_fruit_gives_way_to_the_fruit_depth_outlines():
+    # Reddish brown on a third of the fruit passes only the weak colour tier (a dead leaf, a pale blush):
+    # alone it is offered as a third of a fruit; the region standing out in depth around it is the fruit.
+    frame, silhouette = scene()
+    rgb = frame.color.copy()
+    ys, xs = np.nonzero(silhouette)
+    rgb[silhouette & (np.arange(INTR.width)[None, :] < xs.min() + (xs.max() - xs.min()) // 3)] = (150, 95, 75)
+    frame = make_frame(color=rgb, depth_mm=frame.depth.astype(np.float32), intrinsics=INTR)
+    tiers = {**OPTIONS, "min_chroma": 20, "min_chroma_ratio": 0.55, "weak_chroma_ratio": 0.35, "min_area_px": 100}
+    blob_only = registry.load("detectors", "color", {**tiers, "depth_proposals": False}).detect(frame)
+    assert len(blob_only) == 1 and blob_only.xyxy[0, 2] < truth_box(silhouette)[2] - 20
+    found = registry.load("detectors", "color", tiers).detect(frame)
+    assert len(found) == 1 and found.flags[0] & int(Flag.WEAK_EVIDENCE)
+    assert np.abs(found.xyxy[0] - truth_box(silhouette)).max() <= 4

@@ -450,22 +450,27 @@ def _ellipse_kernel(diameter_px: float) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
 
 
-def _blobs_bodies(bumps: np.ndarray, blobs: np.ndarray) -> np.ndarray:
-    """uint8 mask of the connected regions of `bumps` that each hold most of a colour blob of `blobs`: such a
-    body is the blob's fruit, found already, and what stands out beyond the blob (its shaded side, the rest
-    of a breaker whose blush the colour found) would be that fruit found twice."""
-    n, regions = cv2.connectedComponents(bumps, connectivity=8, ltype=cv2.CV_32S)
-    if n <= 1:
-        return np.zeros(bumps.shape, np.uint8)
-    m, labels = cv2.connectedComponents(blobs, connectivity=8, ltype=cv2.CV_32S)
-    held = labels > 0
-    pairs = np.bincount(labels[held] * n + regions[held], minlength=m * n).reshape(m, n)
-    pairs[:, 0] = 0  # blob pixels outside every region
-    area = np.bincount(labels[held], minlength=m)
-    owned = np.zeros(n, bool)
-    owned[pairs.argmax(axis=1)[(pairs.max(axis=1) * 2 >= area) & (area > 0)]] = True
-    owned[0] = False
-    return owned[regions].view(np.uint8) * np.uint8(255)
+def _on_grid(component: _Component, full_shape: tuple[int, int], grid_shape: tuple[int, int]) -> np.ndarray:
+    """bool mask, `grid_shape`, of the grid cells whose centre lies on `component` (full-frame coordinates)."""
+    h, w = full_shape
+    gh, gw = grid_shape
+    x1, y1, x2, y2 = component.box
+    rows = ((np.arange(gh) + 0.5) * (h / gh)).astype(np.intp)
+    cols = ((np.arange(gw) + 0.5) * (w / gw)).astype(np.intp)
+    r = np.flatnonzero((rows >= y1) & (rows < y2))
+    c = np.flatnonzero((cols >= x1) & (cols < x2))
+    out = np.zeros(grid_shape, bool)
+    if r.size and c.size:
+        out[np.ix_(r, c)] = component.mask[np.ix_(rows[r] - y1, cols[c] - x1)]
+    return out
+
+
+def _held_most(labels: np.ndarray, area: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """bool per label of `labels` (0 = none): the blobs with half their area or more in `region`."""
+    inside = np.bincount(labels[region], minlength=area.size)
+    most = (inside * 2 >= area) & (area > 0)
+    most[0] = False
+    return most
 
 
 def _depth_on_grid(depth: np.ndarray, mask_shape: tuple[int, int]) -> np.ndarray:
@@ -839,19 +844,24 @@ class ColorDetector:
         return mask
 
     def _depth_proposals(self, frame: Frame, rgb: np.ndarray, window: _Window | None,
-                         claimed: np.ndarray | None) -> list[_Component]:
-        """Regions standing out in depth as a fruit would, of a colour in proposal_range, that no colour blob
-        (`claimed`, the window's part of the working mask) holds (fieldsize_builtin.detectors._depth_bumps)."""
+                         strong: np.ndarray | None, weak: np.ndarray | None) -> tuple[list[_Component], np.ndarray | None]:
+        """Regions standing out in depth as a fruit would, of a colour in proposal_range, each split as colour
+        blobs are (fieldsize_builtin.detectors._depth_bumps), with the weak colour blobs they supersede.
+
+        A region holding most of a strong blob (`strong`, the window's part of the working mask) is that blob's
+        fruit, found already (its shaded side, the rest of a breaker whose blush the colour found): not offered.
+        A region holding most of a weak blob (`weak`) is that blob's fruit with the outline depth gives it (a
+        pale breaker whose blush alone passed, a reddish leaf on its rim): offered, and the blob's pixels are
+        returned (on the window's grid; None when there are none) to be dropped from the weak tier."""
         mask_shape = rgb.shape[:2]
         depth = _depth_on_grid(frame.depth, mask_shape)
         depth_mm = depth.astype(np.float32) * np.float32(frame.depth_mm_per_unit)
         depth_fx = frame.depth_intrinsics.fx if frame.depth_intrinsics is not None else D435_FOCAL_PX
         bumps = standing_out(depth_mm, frame.intrinsics.fx / self._scale, depth_fx, self.config.proposal_size_mm)
         if not bumps.any():
-            return []
-        # Where a fruit found by depth alone may lie: of a colour in proposal_range, and clear of the colour blobs
-        # (and a margin: a blob's rim stands out with it). Judged on a coarse grid, where a pale fruit's average
-        # colour is its own; the outline comes from the depth.
+            return [], None
+        # Where a fruit found by depth alone may lie: of a colour in proposal_range, judged on a coarse grid where
+        # a pale fruit's average colour is its own; the outline comes from the depth.
         mh, mw = mask_shape
         q = max(1, math.ceil(max(mh, mw) / COARSE_LONG_SIDE_PX))
         coarse_size = (max(1, mw // q), max(1, mh // q))
@@ -860,24 +870,49 @@ class ColorDetector:
         for low, high in self.config.proposal_range.bounds():
             allowed |= cv2.inRange(hsv, low, high)
         bumps &= cv2.resize(allowed, (mw, mh), interpolation=cv2.INTER_NEAREST)
-        if claimed is not None and window is not None:
-            held = np.zeros(mask_shape, np.uint8)
-            window.crop(held)[:] = claimed
-            coarse_held = cv2.resize(held, coarse_size, interpolation=cv2.INTER_NEAREST)
-            bodies = _blobs_bodies(cv2.resize(bumps, coarse_size, interpolation=cv2.INTER_NEAREST), coarse_held)
-            margin = _ellipse_kernel(self._claim_margin.shape[0] / q + 2)
-            clear = cv2.bitwise_not(cv2.dilate(coarse_held, margin) | bodies)
-            bumps &= cv2.resize(clear, (mw, mh), interpolation=cv2.INTER_NEAREST)
         bumps = cv2.morphologyEx(bumps, cv2.MORPH_OPEN, self._weak_opening)  # holes: filled per component
         if not bumps.any():
-            return []
+            return [], None
         whole = _Window(0, 0, mw, mh, mask_shape)
         split_depth = depth if self.config.split_depth_edges else None
         found = self._components(bumps, whole, frame.shape, split_depth, frame.depth_mm_per_unit)
         # Depth alone must see the whole outline step back: a region the frame's edge cuts may be a post, a
         # trunk or the ground running on out of view.
         h, w = frame.shape
-        return [c for c in found if c.box[0] > 0 and c.box[1] > 0 and c.box[2] < w and c.box[3] < h]
+        found = [c for c in found if c.box[0] > 0 and c.box[1] > 0 and c.box[2] < w and c.box[3] < h]
+        if not found or strong is None or window is None:
+            return found, None
+        # Each region is judged against the colour blobs on the coarse grid; one lying mostly in a blob's margin
+        # is its rim, standing out with it.
+        n_strong, strong_labels = cv2.connectedComponents(self._coarse(strong, window, coarse_size), connectivity=8)
+        strong_area = np.bincount(strong_labels.ravel(), minlength=n_strong)
+        if weak is not None:
+            n_weak, weak_labels = cv2.connectedComponents(self._coarse(weak, window, coarse_size), connectivity=8)
+        else:
+            n_weak, weak_labels = 1, np.zeros_like(strong_labels)
+        weak_area = np.bincount(weak_labels.ravel(), minlength=n_weak)
+        regions = [_on_grid(c, (h, w), strong_labels.shape) for c in found]
+        owned_strong = [_held_most(strong_labels, strong_area, r) for r in regions]
+        owned_weak = [_held_most(weak_labels, weak_area, r) for r in regions]
+        superseded_labels = np.zeros(n_weak, bool)
+        for own_s, own_w in zip(owned_strong, owned_weak):
+            if not own_s.any():
+                superseded_labels |= own_w
+        held = (strong_labels > 0) | ((weak_labels > 0) & ~superseded_labels[weak_labels])
+        near_held = cv2.dilate(held.view(np.uint8), _ellipse_kernel(self._claim_margin.shape[0] / q + 2)) > 0
+        kept = [c for c, r, own_s in zip(found, regions, owned_strong)
+                if not own_s.any() and np.count_nonzero(near_held & r) * 2 < np.count_nonzero(r)]
+        if not kept or not superseded_labels.any():
+            return kept, None
+        full = cv2.resize(superseded_labels[weak_labels].view(np.uint8) * np.uint8(255), (mw, mh),
+                          interpolation=cv2.INTER_NEAREST)
+        return kept, cv2.bitwise_and(window.crop(full), weak)
+
+    @staticmethod
+    def _coarse(window_mask: np.ndarray, window: _Window, coarse_size: tuple[int, int]) -> np.ndarray:
+        full = np.zeros(window.mask_shape, np.uint8)
+        window.crop(full)[:] = window_mask
+        return cv2.resize(full, coarse_size, interpolation=cv2.INTER_NEAREST)
 
     def _depth(self, frame: Frame, mask_shape: tuple[int, int]) -> np.ndarray | None:
         """Raw depth on the mask's pixel grid (the centre sample of each downscaled pixel), or None."""
@@ -1057,7 +1092,7 @@ class ColorDetector:
             return Detections.empty()
         components: list[_Component] = []
         weak_components: list[_Component] = []
-        claimed = None  # the window's colour blobs, strong and weak
+        mask = weak_only = depth = None
         if window is not None:
             # Cleaning and labelling see only the candidates' box with a margin wider than what the morphology
             # reaches: outside it the masks stay empty, and the results inside are those of the whole frame.
@@ -1066,14 +1101,16 @@ class ColorDetector:
             depth = None if depth is None else window.crop(depth)
             labelled = _label(mask)
             components = self._components(mask, window, (h, w), depth, frame.depth_mm_per_unit, labelled)
-            claimed = mask
             if weak is not None and frame.depth.any():
                 pixel_area = (h / window.mask_shape[0]) * (w / window.mask_shape[1])
                 weak_only = self._weak_only(self._clean(window.crop(weak)), mask, labelled, pixel_area)
                 weak_components = self._components(weak_only, window, (h, w), depth, frame.depth_mm_per_unit)
-                claimed = cv2.bitwise_or(mask, weak_only)
         if proposing:
-            weak_components += self._depth_proposals(frame, rgb, window, claimed)
+            proposals, superseded = self._depth_proposals(frame, rgb, window, mask, weak_only)
+            if superseded is not None:
+                weak_only = cv2.subtract(weak_only, superseded)
+                weak_components = self._components(weak_only, window, (h, w), depth, frame.depth_mm_per_unit)
+            weak_components += proposals
         cap = self.config.max_detections
         if cap is not None and len(components) + len(weak_components) > cap:
             if not self._warned_cap:
