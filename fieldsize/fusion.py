@@ -41,13 +41,15 @@ NOT_FOR_SIZE = (
 def unverifiable(track: Track) -> bool:
     """True for a track that nothing showed to be a fruit. Either the depth check could never judge it and
     it was never measured: every sighting is `depth_unchecked`, and none had the depth to be located and
-    sized as a whole fruit (no depth, or a shape the sampler rejected, a part cut by the image edge...).
-    It is a colour blob and nothing more (one in the stereo shadow of a nearer fruit, a patch of a plate
-    seen through leaves); counting it would be a guess, so it is counted apart. A fruit against the sky,
-    unchecked but sized, is kept. Or it is a track of weak evidence only (flagged weak_evidence: a pale
-    colour, or found by depth alone) that was never sized in a fruit's shape."""
+    sized as a whole fruit (no depth, depth on too little of it (`low_depth_fill`), a shape the sampler
+    rejected, a part cut by the image edge...). It is a colour blob and nothing more (one in the stereo
+    shadow of a nearer fruit, a patch of a plate seen through leaves, dead leaves far off with depth here
+    and there); counting it would be a guess, so it is counted apart. A fruit against the sky, unchecked
+    but sized from its own surface, is kept. Or it is a track of weak evidence only (flagged weak_evidence:
+    a pale colour, or found by depth alone) that was never sized in a fruit's shape."""
     unchecked = int(Flag.DEPTH_UNCHECKED)
-    if all(s.flags & unchecked and not _measured(s) for s in track.sightings):
+    if all(s.flags & unchecked and not (_measured(s) and not s.flags & int(Flag.LOW_DEPTH_FILL))
+           for s in track.sightings):
         return True
     # Weak evidence (a pale colour, or depth alone) is a fruit only where the depth shows one: a track whose
     # every sighting the sampler rejected as no fruit's shape, or could not size at all (a piece of a leaf

@@ -236,6 +236,10 @@ def test_a_track_of_rejected_sightings_is_not_a_fruit_a_fruit_rejected_now_and_t
     assert unverifiable(Track(5, [sighting(k, unchecked | int(Flag.SHAPE_REJECTED)) for k in range(5)]))
     assert not unverifiable(Track(2, [sighting(k, unchecked) for k in range(5)]))
     assert not unverifiable(Track(6, [sighting(k, shadowed if k else 0) for k in range(5)]))
+    # sized from depth on under a third of the blob (dead leaves far off, depth here and there): a guess too
+    sparse = unchecked | int(Flag.LOW_DEPTH_FILL | Flag.OCCLUDED)
+    assert unverifiable(Track(10, [sighting(k, sparse) for k in range(10)]))
+    assert not unverifiable(Track(11, [sighting(k, sparse if k else unchecked) for k in range(10)]))
     # weak evidence the depth check passed but the sampler never took for a fruit's shape (a piece of a leaf
     # standing out) or never sized: counted apart; sized in a fruit's shape once, if only in part: kept
     weak = int(Flag.WEAK_EVIDENCE)
