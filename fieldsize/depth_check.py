@@ -249,10 +249,15 @@ def _convex(curvature: tuple[float, float] | None, radius_mm: float, k: float) -
 
 
 def _fruit_curvature(curvature: tuple[float, float] | None, largest_mm: float | None, k: float) -> bool:
-    """Curving, k standard errors clear, at least as much as a sphere of the largest plausible fruit
-    (z ~ (x^2 + y^2) / (2 R) at its front): the surface of a fruit, even where the detection covers only
-    its middle. A plane, a gentle mound or a post wider than a fruit curves less."""
-    return curvature is not None and largest_mm is not None and curvature[0] - k * curvature[1] >= 1.0 / largest_mm
+    """Curving at least as much as a sphere of the largest plausible fruit (z ~ (x^2 + y^2) / (2 R) at its
+    front), and curving at all k standard errors clear: the surface of a fruit, even where the detection
+    covers only its middle or leaves at the depth of its rim surround it. A plane is curved only by noise
+    (k standard errors: as rare as any k-sigma verdict of this check), a gentle mound or a post wider
+    than a fruit curves less."""
+    if curvature is None or largest_mm is None:
+        return False
+    d, standard_error = curvature
+    return d >= max(1.0 / largest_mm, k * standard_error)
 
 
 def _sector_medians(sector: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -341,3 +341,15 @@ def test_a_fruit_seen_in_part_is_never_too_small_only_too_large():
     depth, _ = sphere_on_wall_mm(K, huge, 150.0, 2200.0)
     partial_huge = DepthCheck(TOMATO).apply(make_frame(depth_mm=depth), detections(box_of(huge, 150.0)), partial).flags
     assert Flag.describe(int(partial_huge[0])) == "partial|not_fruit|implausible_size"
+
+
+def test_a_fruit_among_leaves_at_its_rim_depth_curves_as_a_fruit_a_mound_or_noise_does_not():
+    from fieldsize.depth_check import _fruit_curvature
+
+    # Held-out random scene 204: a ripe 40 mm fruit with leaves all round at the depth of its rim (no step
+    # back along its outline) measured d = 0.0113 +- 0.0010 / mm, above a 120 mm fruit's 1/120 but not by
+    # 3 standard errors: it was called flat and lost in every frame.
+    assert _fruit_curvature((0.0113, 0.0010), 120.0, 3.0)
+    assert not _fruit_curvature((0.0050, 0.0005), 120.0, 3.0)  # curving less than the largest fruit: a mound
+    assert not _fruit_curvature((0.0090, 0.0040), 120.0, 3.0)  # curved only by noise (2.2 standard errors)
+    assert not _fruit_curvature(None, 120.0, 3.0)

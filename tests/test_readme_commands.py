@@ -59,6 +59,8 @@ REDUCED = {
         ["--random", "1", "--frames", "10", "--random-frames", "3"],
     "fieldsize bench counting --random 5 --random-start 100 --write docs/benchmarks/counting-random-100.md":
         ["--random", "1", "--random-frames", "3"],
+    "fieldsize bench counting --random 10 --random-start 200 --write docs/benchmarks/counting-random-200.md":
+        ["--random", "1", "--random-frames", "3"],
     "fieldsize bench onnx MODELS --photos PHOTOS --write docs/benchmarks/onnx.md": ["--repeats", "1"],
     "fieldsize bench recording --write docs/benchmarks/recording.md": ["--frames", "10"],
     # Serves until interrupted; --seconds stops it.
