@@ -871,6 +871,9 @@ class ColorDetector:
             allowed |= cv2.inRange(hsv, low, high)
         bumps &= cv2.resize(allowed, (mw, mh), interpolation=cv2.INTER_NEAREST)
         bumps = cv2.morphologyEx(bumps, cv2.MORPH_OPEN, self._weak_opening)  # holes: filled per component
+        margin = _ellipse_kernel(self._claim_margin.shape[0] / q + 2)
+        if strong is not None and window is not None:
+            bumps = self._room_for_a_fruit(bumps, self._coarse(strong, window, coarse_size), margin, frame.shape)
         if not bumps.any():
             return [], None
         whole = _Window(0, 0, mw, mh, mask_shape)
@@ -899,7 +902,7 @@ class ColorDetector:
             if not own_s.any():
                 superseded_labels |= own_w
         held = (strong_labels > 0) | ((weak_labels > 0) & ~superseded_labels[weak_labels])
-        near_held = cv2.dilate(held.view(np.uint8), _ellipse_kernel(self._claim_margin.shape[0] / q + 2)) > 0
+        near_held = cv2.dilate(held.view(np.uint8), margin) > 0
         kept = [c for c, r, own_s in zip(found, regions, owned_strong)
                 if not own_s.any() and np.count_nonzero(near_held & r) * 2 < np.count_nonzero(r)]
         if not kept or not superseded_labels.any():
@@ -907,6 +910,27 @@ class ColorDetector:
         full = cv2.resize(superseded_labels[weak_labels].view(np.uint8) * np.uint8(255), (mw, mh),
                           interpolation=cv2.INTER_NEAREST)
         return kept, cv2.bitwise_and(window.crop(full), weak)
+
+    def _room_for_a_fruit(self, bumps: np.ndarray, coarse_strong: np.ndarray, margin: np.ndarray,
+                          full_shape: tuple[int, int]) -> np.ndarray:
+        """`bumps` without its connected regions (on the coarse grid of `coarse_strong`) that hold, beyond
+        the strong blobs and their margin, less than half the smallest blob: no part of them could be
+        offered (a part mostly in a blob's margin is not), so they are not split at all."""
+        gh, gw = coarse_strong.shape
+        coarse = cv2.resize(bumps, (gw, gh), interpolation=cv2.INTER_NEAREST)
+        n, labels = cv2.connectedComponents(coarse, connectivity=8, ltype=cv2.CV_32S)
+        if n <= 1:
+            return bumps
+        free = np.bincount(labels[cv2.dilate(coarse_strong, margin) == 0], minlength=n)
+        h, w = full_shape
+        least = self.config.min_area_px * self._area_scale / ((h / gh) * (w / gw)) / 2
+        drop = free < least
+        drop[0] = False
+        if not drop.any():
+            return bumps
+        mh, mw = bumps.shape
+        dropped = cv2.resize(drop[labels].view(np.uint8), (mw, mh), interpolation=cv2.INTER_NEAREST)
+        return cv2.bitwise_and(bumps, cv2.bitwise_not(dropped * np.uint8(255)))
 
     @staticmethod
     def _coarse(window_mask: np.ndarray, window: _Window, coarse_size: tuple[int, int]) -> np.ndarray:
