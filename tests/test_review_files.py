@@ -229,3 +229,23 @@ def test_the_real_viewer_reads_its_analytics_off() -> None:
         assert "failed to load analytics config" not in done.stderr
         assert folder.is_dir() and folder != Path.home() / ".config"
     assert not folder.exists()  # the private config folder is removed
+
+
+@pytest.mark.skipif(not hasattr(signal, "pthread_sigmask"), reason="needs POSIX signal masks")
+def test_a_stop_signal_during_the_announcement_acts_once_it_is_whole(lab_run: Path, tmp_path: Path, fake_viewer: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    # A SIGTERM that arrives while the address is printed used to raise inside the console's print and leave
+    # it buffering every later line: `review --web` then exited 0 without saying it stopped.
+    run = _copy(lab_run, tmp_path)
+    monkeypatch.setattr(viewer_module, "viewer_binary", lambda: fake_viewer)
+    monkeypatch.setenv("FAKE_VIEWER_REPORT", str(tmp_path / "viewer.txt"))
+    said: list[str] = []
+
+    def announce(url: str) -> None:
+        said.append("address")
+        os.kill(os.getpid(), signal.SIGTERM)
+        said.append("how to stop")
+
+    with pytest.raises(viewer_module.Stopped), viewer_module.stop_on_signals():
+        viewer_module.serve_web(run / "recording.rrd", tmp_path / "blueprint.rbl", on_ready=announce)
+    assert said == ["address", "how to stop"]

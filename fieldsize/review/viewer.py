@@ -113,12 +113,24 @@ def start_viewer(command: list[str], env: dict[str, str], **popen: Any) -> subpr
         raise ViewerError(f"cannot start the Rerun viewer: {exc.strerror or exc}") from None
 
 
-def stop_viewer(proc: subprocess.Popen[bytes]) -> None:
-    """End the viewer (SIGTERM, then SIGKILL after 5 s); a second signal meanwhile waits until it is done."""
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """Within the block, Ctrl-C, SIGTERM and SIGHUP wait; one that came meanwhile acts as the block ends.
+    An exception raised by a signal handler mid-way through a print can leave the console buffering every
+    later line, the message saying the review stopped included."""
     blocked = set(STOP_SIGNALS) | {signal.SIGINT}
     mask = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, blocked) if mask else None
     try:
+        yield
+    finally:
+        if previous is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def stop_viewer(proc: subprocess.Popen[bytes]) -> None:
+    """End the viewer (SIGTERM, then SIGKILL after 5 s); a second signal meanwhile waits until it is done."""
+    with signals_held():
         if proc.poll() is None:
             proc.terminate()
             try:
@@ -126,9 +138,6 @@ def stop_viewer(proc: subprocess.Popen[bytes]) -> None:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-    finally:
-        if previous is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def viewer_binary() -> Path:
@@ -232,7 +241,8 @@ def serve_web(
                         raise ViewerError(f"the Rerun web viewer did not answer on port {web_port} "
                                           f"within {START_TIMEOUT_S:.0f} s")
                     time.sleep(0.1)
-                on_ready(web_address(web_port, grpc_port))
+                with signals_held():  # the address is announced whole, then a stop signal acts
+                    on_ready(web_address(web_port, grpc_port))
                 try:
                     proc.wait(timeout=seconds)
                 except subprocess.TimeoutExpired:
